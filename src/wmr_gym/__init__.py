@@ -1,0 +1,44 @@
+"""wmr-gym: modelling, control and automatic tuning of a differential-drive wheeled mobile robot
+whose centre of mass sits a distance ``a`` ahead of the wheel axle."""
+
+from .controllers import BacksteppingGains, Gains, PIDGains, design_pid
+from .cost import CostWeights, cost_from_metrics
+from .dynamics import jacobian, linearize
+from .metrics import compute_metrics
+from .params import RobotParams
+from .references import (
+    CircleReference,
+    FigureEightReference,
+    LineReference,
+    Reference,
+    SinusoidReference,
+)
+from .scenarios import SCENARIOS, Scenario, get_scenario
+from .simulation import Trajectory, rollout, rollout_many, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "SCENARIOS",
+    "BacksteppingGains",
+    "CircleReference",
+    "CostWeights",
+    "FigureEightReference",
+    "Gains",
+    "LineReference",
+    "PIDGains",
+    "Reference",
+    "RobotParams",
+    "Scenario",
+    "SinusoidReference",
+    "Trajectory",
+    "compute_metrics",
+    "cost_from_metrics",
+    "design_pid",
+    "get_scenario",
+    "jacobian",
+    "linearize",
+    "rollout",
+    "rollout_many",
+    "simulate",
+]

@@ -1,0 +1,80 @@
+"""Common behaviour of the gain records: names, bounds, conversion and validation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import astuple, dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Base class of a controller's gain record.
+
+    Subclasses are frozen dataclasses whose fields are the gains, in the order the compiled kernel
+    reads them, and declare ``BOUNDS``: the box [low, high] (both > 0) that the tuner and the gains
+    environment search in log coordinates. A record itself may hold any finite value, including
+    one outside the box (the pole-placement PID has a negative loop-2 proportional gain).
+    """
+
+    BOUNDS: ClassVar[dict[str, tuple[float, float]]] = {}
+    controller: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(
+                value
+            ):
+                raise ValueError(
+                    f"gain {f.name!r} of {self.controller} must be a finite number, got {value!r}"
+                )
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Gain names in kernel order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def bounds(cls) -> np.ndarray:
+        """(k, 2) array of [low, high] per gain, in kernel order."""
+        return np.array([cls.BOUNDS[n] for n in cls.names()], dtype=float)
+
+    def to_array(self) -> np.ndarray:
+        return np.array(astuple(self), dtype=float)
+
+    @classmethod
+    def from_array(cls, values: Any) -> Gains:
+        arr = np.asarray(values, dtype=float).reshape(-1)
+        if arr.size != len(cls.names()):
+            raise ValueError(
+                f"{cls.controller} takes {len(cls.names())} gains {cls.names()}, got {arr.size}"
+            )
+        return cls(*(float(v) for v in arr))
+
+    def to_dict(self) -> dict[str, float]:
+        return {n: float(getattr(self, n)) for n in self.names()}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> Gains:
+        """Build from ``{name: value}``; unknown, missing or non-finite gains raise ValueError."""
+        if not isinstance(values, dict):
+            raise ValueError(f"{cls.controller} gains must be a mapping of name to value")
+        names = cls.names()
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ValueError(
+                f"unknown {cls.controller} gain(s) {', '.join(unknown)}; allowed: {', '.join(names)}"
+            )
+        missing = [n for n in names if n not in values]
+        if missing:
+            raise ValueError(f"missing {cls.controller} gain(s): {', '.join(missing)}")
+        converted = {}
+        for n in names:
+            v = values[n]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"gain {n!r} must be a number, got {v!r}")
+            converted[n] = float(v)
+        return cls(**converted)

@@ -1,0 +1,56 @@
+"""The one tuning cost, shared by the tuner and the gains environment's reward."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the tuning cost
+
+        J = position * ITAE_position + heading * ITAE_heading + energy * energy
+
+    (ITAE in m s^2 and rad s^2, energy = integral of tau_R^2 + tau_L^2 in N^2 m^2 s). A diverged
+    run costs ``diverged_penalty``; a non-diverged cost is capped at half of it, so that every
+    diverged run costs more than every non-diverged one. Torque saturation is not a term: it is
+    the plant's limit.
+    """
+
+    position: float = 1.0
+    heading: float = 0.2
+    energy: float = 0.1
+    diverged_penalty: float = 1e4
+
+    def __post_init__(self) -> None:
+        for name in ("position", "heading", "energy", "diverged_penalty"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"cost weight {name} must be finite and >= 0, got {value!r}")
+
+    @property
+    def cap(self) -> float:
+        """The largest cost a non-diverged run can have."""
+        return 0.5 * self.diverged_penalty
+
+    def running(self, itae_position, itae_heading, energy):
+        """The uncapped cost of accumulated integrals (scalars or arrays)."""
+        return self.position * itae_position + self.heading * itae_heading + self.energy * energy
+
+
+def cost_from_metrics(
+    metrics: Mapping[str, np.ndarray], weights: CostWeights | None = None
+) -> np.ndarray:
+    """Per-run cost from a metrics mapping (as returned by ``rollout``); any shape broadcasts."""
+    w = weights or CostWeights()
+    raw = w.running(
+        np.asarray(metrics["itae_position"]),
+        np.asarray(metrics["itae_heading"]),
+        np.asarray(metrics["energy"]),
+    )
+    capped = np.minimum(raw, w.cap)
+    return np.where(np.asarray(metrics["diverged"], dtype=bool), w.diverged_penalty, capped)

@@ -1,0 +1,213 @@
+"""Analytic reference trajectories for the tracked point (DESIGN.md section 2).
+
+A reference is a planar curve p_r(t) = (x_r(t), y_r(t)) followed by a virtual unicycle: its heading
+theta_r is the tangent direction, v_r = |p_r_dot| > 0 and omega_r = theta_r_dot. Each kind supplies
+p_r and its first three time derivatives in closed form; one conversion turns them into
+(x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot). The compiled kernel reads a reference as an
+integer kind and a float64 parameter vector.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._jit import jit
+
+LINE, CIRCLE, FIGURE_EIGHT, SINUSOID = 0, 1, 2, 3
+N_REFERENCE_PARAMS = 8
+
+
+@jit
+def _curve(kind, p, t):
+    """p_r(t) and its first three derivatives: (x, y, x', y', x'', y'', x''', y''')."""
+    if kind == LINE:  # p = (x0, y0, velocity x, velocity y)
+        return p[0] + p[2] * t, p[1] + p[3] * t, p[2], p[3], 0.0, 0.0, 0.0, 0.0
+    if kind == CIRCLE:  # p = (cx, cy, radius, angular rate, phase at t = 0)
+        R, w = p[2], p[3]
+        ph = p[4] + w * t
+        c, s = math.cos(ph), math.sin(ph)
+        w2 = w * w
+        return (
+            p[0] + R * c,
+            p[1] + R * s,
+            -R * w * s,
+            R * w * c,
+            -R * w2 * c,
+            -R * w2 * s,
+            R * w2 * w * s,
+            -R * w2 * w * c,
+        )
+    if (
+        kind == FIGURE_EIGHT
+    ):  # p = (cx, cy, x amplitude, y amplitude, angular rate); x:y = 1:2 Lissajous
+        ax, ay, w = p[2], p[3], p[4]
+        s1, c1 = math.sin(w * t), math.cos(w * t)
+        s2, c2 = math.sin(2.0 * w * t), math.cos(2.0 * w * t)
+        return (
+            p[0] + ax * s1,
+            p[1] + ay * s2,
+            ax * w * c1,
+            2.0 * ay * w * c2,
+            -ax * w * w * s1,
+            -4.0 * ay * w * w * s2,
+            -ax * w**3 * c1,
+            -8.0 * ay * w**3 * c2,
+        )
+    # SINUSOID: p = (x0, y0, forward speed, amplitude, angular rate), advancing along +x
+    vx, A, w = p[2], p[3], p[4]
+    s1, c1 = math.sin(w * t), math.cos(w * t)
+    return (
+        p[0] + vx * t,
+        p[1] + A * s1,
+        vx,
+        A * w * c1,
+        0.0,
+        -A * w * w * s1,
+        0.0,
+        -A * w**3 * c1,
+    )
+
+
+@jit
+def reference_frame(kind, p, t):
+    """(x_r, y_r, cos theta_r, sin theta_r, v_r, omega_r, v_r_dot, omega_r_dot) at time t [s].
+
+    The heading comes as its unit tangent, which the kernel uses without any trigonometry.
+    """
+    x, y, xd, yd, xdd, ydd, xddd, yddd = _curve(kind, p, t)
+    v2 = xd * xd + yd * yd
+    v = math.sqrt(v2)
+    cross = xd * ydd - yd * xdd
+    dot = xd * xdd + yd * ydd
+    omega = cross / v2  # curvature times speed
+    v_dot = dot / v
+    omega_dot = (xd * yddd - yd * xddd) / v2 - 2.0 * cross * dot / (v2 * v2)
+    return x, y, xd / v, yd / v, v, omega, v_dot, omega_dot
+
+
+@jit
+def reference_state(kind, p, t):
+    """(x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot) at time t [s], theta_r in (-pi, pi]."""
+    x, y, c, s, v, omega, v_dot, omega_dot = reference_frame(kind, p, t)
+    return x, y, math.atan2(s, c), v, omega, v_dot, omega_dot
+
+
+@jit
+def _reference_table(kind, p, t):
+    out = np.empty((t.shape[0], 7))
+    for i in range(t.shape[0]):
+        out[i, :] = reference_state(kind, p, t[i])
+    return out
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Base of the analytic references: a kernel kind and a parameter vector."""
+
+    kind = -1
+
+    def params(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def to_array(self) -> np.ndarray:
+        out = np.zeros(N_REFERENCE_PARAMS)
+        p = self.params()
+        out[: p.size] = p
+        return out
+
+    def __call__(self, t: float | np.ndarray) -> np.ndarray:
+        """Reference at time(s) t [s]: rows of (x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot)."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        table = _reference_table(self.kind, self.to_array(), ts)
+        return table[0] if np.ndim(t) == 0 else table
+
+
+def _require_positive(**values: float) -> None:
+    for name, value in values.items():
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LineReference(Reference):
+    """Straight line through ``start`` [m] at ``heading`` [rad], travelled at ``speed`` [m/s].
+
+    The paper's reference (sec. 5): heading 45 deg, speed 1.4 m/s, from the origin at t = 0.
+    """
+
+    heading: float = math.pi / 4
+    speed: float = 1.4
+    start: tuple[float, float] = (0.0, 0.0)
+    kind = LINE
+
+    def __post_init__(self) -> None:
+        _require_positive(speed=self.speed)
+
+    def params(self) -> np.ndarray:
+        vx, vy = self.speed * math.cos(self.heading), self.speed * math.sin(self.heading)
+        return np.array([self.start[0], self.start[1], vx, vy])
+
+
+@dataclass(frozen=True)
+class CircleReference(Reference):
+    """Circle of ``radius`` [m] about ``center`` [m] at ``speed`` [m/s], counter-clockwise if
+    ``speed`` > 0 and clockwise if < 0, starting at polar angle ``phase`` [rad]."""
+
+    radius: float = 2.0
+    speed: float = 1.0
+    center: tuple[float, float] = (0.0, 0.0)
+    phase: float = -math.pi / 2
+    kind = CIRCLE
+
+    def __post_init__(self) -> None:
+        _require_positive(radius=self.radius, abs_speed=abs(self.speed))
+
+    def params(self) -> np.ndarray:
+        rate = self.speed / self.radius
+        return np.array([self.center[0], self.center[1], self.radius, rate, self.phase])
+
+
+@dataclass(frozen=True)
+class FigureEightReference(Reference):
+    """Lissajous figure-eight x = cx + A_x sin(w t), y = cy + A_y sin(2 w t), period 2 pi / w [s].
+
+    Its speed never vanishes (x' and y' have no common zero), so theta_r is always defined.
+    """
+
+    amplitude_x: float = 3.0
+    amplitude_y: float = 1.5
+    period: float = 20.0
+    center: tuple[float, float] = (0.0, 0.0)
+    kind = FIGURE_EIGHT
+
+    def __post_init__(self) -> None:
+        _require_positive(
+            amplitude_x=self.amplitude_x, amplitude_y=self.amplitude_y, period=self.period
+        )
+
+    def params(self) -> np.ndarray:
+        w = 2 * math.pi / self.period
+        return np.array([self.center[0], self.center[1], self.amplitude_x, self.amplitude_y, w])
+
+
+@dataclass(frozen=True)
+class SinusoidReference(Reference):
+    """y = y0 + A sin(w t) while x advances at ``forward_speed`` [m/s]; w = 2 pi / period [1/s]."""
+
+    forward_speed: float = 1.0
+    amplitude: float = 1.0
+    period: float = 10.0
+    start: tuple[float, float] = (0.0, 0.0)
+    kind = SINUSOID
+
+    def __post_init__(self) -> None:
+        _require_positive(
+            forward_speed=self.forward_speed, amplitude=self.amplitude, period=self.period
+        )
+
+    def params(self) -> np.ndarray:
+        w = 2 * math.pi / self.period
+        return np.array([self.start[0], self.start[1], self.forward_speed, self.amplitude, w])

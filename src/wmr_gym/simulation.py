@@ -1,0 +1,345 @@
+"""simulate() for one robot with its trajectory, rollout() for a batch of gain vectors."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import kernel
+from .controllers import Gains, gains_class
+from .metrics import compute_metrics, metrics_to_dict
+from .params import RobotParams
+from .scenarios import Scenario, get_scenario
+
+
+def validate_dt(dt: float) -> float:
+    if (
+        isinstance(dt, bool)
+        or not isinstance(dt, (int, float))
+        or not (math.isfinite(dt) and dt > 0)
+    ):
+        raise ValueError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+    return float(dt)
+
+
+def validate_torque_limit(torque_limit: float | None) -> float:
+    """The kernel's per-wheel limit [N m]: inf for None, else a finite number > 0."""
+    if torque_limit is None:
+        return math.inf
+    if isinstance(torque_limit, bool) or not isinstance(torque_limit, (int, float)):
+        raise ValueError(f"torque_limit must be a number of N m > 0 or None, got {torque_limit!r}")
+    if not (math.isfinite(torque_limit) and torque_limit > 0):
+        raise ValueError(f"torque_limit must be finite and > 0 N m, got {torque_limit!r}")
+    return float(torque_limit)
+
+
+def horizon_steps(duration: float, dt: float) -> int:
+    """Number of integration steps N = duration / dt, which must be a whole number."""
+    n = round(duration / dt)
+    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
+        raise ValueError(f"duration {duration!r} s is not a whole number of steps of dt = {dt!r} s")
+    return int(n)
+
+
+def controller_kind(controller: str) -> int:
+    gains_class(controller)  # raises with the allowed names
+    return kernel.CONTROLLER_KINDS[controller]
+
+
+def resolve_gains(controller: str, gains: Any) -> Gains:
+    """A Gains record from a record, a ``{name: value}`` dict, an array or ``"paper"``."""
+    cls = gains_class(controller)
+    if isinstance(gains, str):
+        if gains == "paper":
+            return cls.paper()
+        raise ValueError(f"unknown gains {gains!r}; pass 'paper', a dict, an array or a Gains")
+    if isinstance(gains, Gains):
+        if not isinstance(gains, cls):
+            raise ValueError(
+                f"{type(gains).__name__} given for controller {controller!r}; expected {cls.__name__}"
+            )
+        return gains
+    if isinstance(gains, dict):
+        return cls.from_dict(gains)
+    return cls.from_array(gains)
+
+
+def pad_gains(gains: np.ndarray) -> np.ndarray:
+    """(P, k) gains to the kernel's (P, MAX_GAINS), finite-checked."""
+    gains = np.atleast_2d(np.asarray(gains, dtype=float))
+    if not np.all(np.isfinite(gains)):
+        bad = np.argwhere(~np.isfinite(gains))[0]
+        raise ValueError(f"gains must be finite; gains[{bad[0]}, {bad[1]}] = {gains[tuple(bad)]}")
+    out = np.zeros((gains.shape[0], kernel.MAX_GAINS))
+    out[:, : gains.shape[1]] = gains
+    return out
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Per-member kernel inputs for a list of (gains, scenario) pairs sharing dt and horizon."""
+
+    controller: int
+    gains: np.ndarray
+    plant: np.ndarray
+    nominal: np.ndarray
+    ref_kind: np.ndarray
+    ref: np.ndarray
+    torque_limit: np.ndarray
+    state0: np.ndarray
+    n_steps: int
+    dt: float
+
+    @property
+    def size(self) -> int:
+        return self.gains.shape[0]
+
+
+def build_batch(
+    scenarios: Sequence[Scenario],
+    controller: str,
+    gains: np.ndarray,
+    *,
+    torque_limit: float | None = None,
+    dt: float = 1e-3,
+    nominal: RobotParams | None = None,
+) -> Batch:
+    """Kernel inputs for member i = (gains[i], scenarios[i]); ``nominal`` is the controller's
+    model of the robot (default: each scenario's plant)."""
+    ctrl = (
+        kernel.CONTROLLER_KINDS[controller]
+        if controller == "torque"
+        else controller_kind(controller)
+    )
+    dt = validate_dt(dt)
+    limit = validate_torque_limit(torque_limit)
+    durations = {s.duration for s in scenarios}
+    if len(durations) != 1:
+        raise ValueError(f"a batch needs one duration, got {sorted(durations)}")
+    n_steps = horizon_steps(durations.pop(), dt)
+    g = pad_gains(gains)
+    if g.shape[0] != len(scenarios):
+        raise ValueError(f"{g.shape[0]} gain rows for {len(scenarios)} scenarios")
+    plant = np.array([s.plant.coefficients() for s in scenarios])
+    nom = plant.copy() if nominal is None else np.tile(nominal.coefficients(), (len(scenarios), 1))
+    return Batch(
+        controller=ctrl,
+        gains=g,
+        plant=plant,
+        nominal=nom,
+        ref_kind=np.array([s.reference.kind for s in scenarios], dtype=np.int64),
+        ref=np.array([s.reference.to_array() for s in scenarios]),
+        torque_limit=np.full(len(scenarios), limit),
+        state0=np.array([s.initial_state() for s in scenarios]),
+        n_steps=n_steps,
+        dt=dt,
+    )
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One closed-loop run. ``data`` has one row per sample t_k = k dt in
+    ``kernel.TRAJECTORY_COLUMNS`` order: the state at t_k and the torque applied over
+    [t_k, t_k + dt). A diverged run stops at its last finite sample."""
+
+    scenario: str
+    controller: str
+    gains: dict
+    dt: float
+    n_steps: int
+    diverged: bool
+    data: np.ndarray
+    torque_limit: float | None = None
+
+    columns = kernel.TRAJECTORY_COLUMNS
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self.columns)}") from None
+
+    @property
+    def duration(self) -> float:
+        return self.n_steps * self.dt
+
+    @property
+    def metrics(self) -> dict:
+        return compute_metrics(self)
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        """Write the rows with a header line, atomically (temporary file, then rename)."""
+        write_atomic_text(
+            path,
+            lambda f: np.savetxt(
+                f, self.data, delimiter=",", header=",".join(self.columns), comments="", fmt="%.10g"
+            ),
+        )
+
+
+def write_atomic_text(path: str | os.PathLike, write) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def simulate(
+    scenario: str | Scenario,
+    controller: str,
+    gains: Any = "paper",
+    *,
+    torque_limit: float | None = None,
+    dt: float = 1e-3,
+    nominal: RobotParams | None = None,
+) -> Trajectory:
+    """Run one closed loop over the scenario's horizon and keep its trajectory.
+
+    Args:
+        scenario: a scenario name (see ``wmr_gym.SCENARIOS``) or a Scenario.
+        controller: ``"backstepping"`` or ``"pid"``.
+        gains: a Gains record of that controller, a ``{name: value}`` dict, an array in the
+            record's field order, or ``"paper"``.
+        torque_limit: per-wheel saturation [N m]; None for none.
+        dt: integration and control period [s]; the horizon must be a whole number of steps.
+        nominal: the controller's model of the robot (default: the scenario's plant).
+    """
+    sc = get_scenario(scenario)
+    record = resolve_gains(controller, gains)
+    b = build_batch(
+        [sc],
+        controller,
+        record.to_array()[None, :],
+        torque_limit=torque_limit,
+        dt=dt,
+        nominal=nominal,
+    )
+    traj = np.empty((b.n_steps + 1, kernel.N_COLUMNS))
+    metrics = np.empty(kernel.N_METRICS)
+    rows = kernel.simulate_member(
+        b.controller,
+        b.gains[0],
+        b.plant[0],
+        b.nominal[0],
+        b.ref_kind[0],
+        b.ref[0],
+        b.torque_limit[0],
+        b.state0[0],
+        b.n_steps,
+        b.dt,
+        traj,
+        metrics,
+    )
+    return Trajectory(
+        scenario=sc.name,
+        controller=controller,
+        gains=record.to_dict(),
+        dt=b.dt,
+        n_steps=b.n_steps,
+        diverged=bool(metrics[-1]),
+        data=traj[:rows],
+        torque_limit=torque_limit,
+    )
+
+
+def run_batch(batch: Batch) -> np.ndarray:
+    """(B, N_METRICS) metrics of every member over the whole horizon."""
+    out = np.empty((batch.size, kernel.N_METRICS))
+    kernel.rollout_batch(
+        batch.controller,
+        batch.gains,
+        batch.plant,
+        batch.nominal,
+        batch.ref_kind,
+        batch.ref,
+        batch.torque_limit,
+        batch.state0,
+        batch.n_steps,
+        batch.dt,
+        out,
+    )
+    return out
+
+
+def rollout(
+    scenario: str | Scenario,
+    controller: str,
+    gains: Any,
+    *,
+    torque_limit: float | None = None,
+    dt: float = 1e-3,
+    nominal: RobotParams | None = None,
+) -> dict:
+    """Metrics of a batch of gain vectors on one scenario, no trajectories kept.
+
+    ``gains`` is (P, k) in the Gains record's field order (a single (k,) vector is one row).
+    Returns ``{metric: (P,) array}``; ``diverged`` is a bool array.
+    """
+    return rollout_many(
+        [scenario],
+        controller,
+        gains,
+        torque_limit=torque_limit,
+        dt=dt,
+        nominal=nominal,
+        _squeeze=True,
+    )
+
+
+def rollout_many(
+    scenarios: Sequence[str | Scenario],
+    controller: str,
+    gains: Any,
+    *,
+    torque_limit: float | None = None,
+    dt: float = 1e-3,
+    nominal: RobotParams | None = None,
+    _squeeze: bool = False,
+) -> dict:
+    """Metrics of every (gain vector, scenario) pair in one batched kernel call.
+
+    Returns ``{metric: (P, S) array}`` for P gain rows and S scenarios (``(P,)`` from
+    :func:`rollout`). Scenarios of different durations are run in one call per duration.
+    """
+    cls = gains_class(controller)
+    g = np.atleast_2d(np.asarray(gains, dtype=float))
+    if g.ndim != 2 or g.shape[1] != len(cls.names()):
+        raise ValueError(
+            f"{controller} gains must have shape (P, {len(cls.names())}) in the order "
+            f"{cls.names()}, got {np.shape(gains)}"
+        )
+    resolved = [get_scenario(s) for s in scenarios]
+    if not resolved:
+        raise ValueError("at least one scenario is needed")
+    P, S = g.shape[0], len(resolved)
+    out = np.empty((P, S, kernel.N_METRICS))
+    for duration in sorted({s.duration for s in resolved}):
+        cols = [j for j, s in enumerate(resolved) if s.duration == duration]
+        pairs = [resolved[j] for _ in range(P) for j in cols]
+        b = build_batch(
+            pairs,
+            controller,
+            np.repeat(g, len(cols), axis=0),
+            torque_limit=torque_limit,
+            dt=dt,
+            nominal=nominal,
+        )
+        out[:, cols, :] = run_batch(b).reshape(P, len(cols), kernel.N_METRICS)
+    metrics = metrics_to_dict(out)
+    if _squeeze:
+        metrics = {k: v[:, 0] for k, v in metrics.items()}
+    return metrics

@@ -1,0 +1,66 @@
+"""``python -m tune perf``: throughput of the compiled kernel, printed (targets in the README)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+import wmr_gym
+
+
+def _best_time(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def measure_kernel(repeats: int = 5) -> dict:
+    """Robot-steps/s of ``rollout`` at batch 1, 16 and 256 on paper-origin, and the wall time of
+    one ``simulate`` of paper-origin (trajectory kept); compilation is excluded (warm-up call)."""
+    gains = wmr_gym.BacksteppingGains.paper().to_array()
+    scenario = wmr_gym.get_scenario("paper-origin")
+    steps = round(scenario.duration / 1e-3)
+    out: dict = {"rollout_robot_steps_per_s": {}}
+    for batch in (1, 16, 256):
+        g = np.tile(gains, (batch, 1))
+        wmr_gym.rollout(scenario, "backstepping", g)
+        t = _best_time(lambda g=g: wmr_gym.rollout(scenario, "backstepping", g), repeats)
+        out["rollout_robot_steps_per_s"][str(batch)] = batch * steps / t
+    wmr_gym.simulate(scenario, "backstepping", "paper")
+    out["simulate_paper_origin_s"] = _best_time(
+        lambda: wmr_gym.simulate(scenario, "backstepping", "paper"), repeats
+    )
+    out["simulate_steps"] = steps
+    return out
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("perf", help="measure kernel (and env) throughput")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--repeats", type=int, default=5, help="timed repeats, best kept (default 5)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.repeats < 1:
+        from .errors import CliError
+
+        raise CliError(f"--repeats must be >= 1, got {args.repeats}")
+    result = measure_kernel(args.repeats)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print("rollout throughput (paper-origin, backstepping, dt = 1 ms, 20 s):")
+    for batch, rate in result["rollout_robot_steps_per_s"].items():
+        print(f"  batch {batch:>4s}: {rate / 1e6:8.2f} M robot-steps/s")
+    print(
+        f"simulate paper-origin ({result['simulate_steps']} steps, trajectory kept): "
+        f"{result['simulate_paper_origin_s'] * 1e3:.2f} ms"
+    )
+    return 0
