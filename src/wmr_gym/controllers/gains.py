@@ -42,6 +42,31 @@ class Gains:
         """(k, 2) array of [low, high] per gain, in kernel order."""
         return np.array([cls.BOUNDS[n] for n in cls.names()], dtype=float)
 
+    @classmethod
+    def denormalize(cls, x: Any) -> np.ndarray:
+        """Gains from normalised coordinates x in [-1, 1]^k (shape (..., k)), log-uniform over
+        ``BOUNDS``: -1 gives the low bound, +1 the high one. Values outside [-1, 1] are clipped.
+        The tuner searches, and the gains environment acts, in these coordinates."""
+        x = np.clip(np.asarray(x, dtype=float), -1.0, 1.0)
+        b = cls.bounds()
+        if x.shape[-1] != b.shape[0]:
+            raise ValueError(
+                f"{cls.controller} has {b.shape[0]} gains, got {x.shape[-1]} coordinates"
+            )
+        log_lo, log_hi = np.log(b[:, 0]), np.log(b[:, 1])
+        return np.exp(log_lo + 0.5 * (x + 1.0) * (log_hi - log_lo))
+
+    @classmethod
+    def normalize(cls, gains: Any) -> np.ndarray:
+        """Inverse of :meth:`denormalize` for positive gains (shape (..., k)); gains outside the box
+        map outside [-1, 1]."""
+        g = np.asarray(gains, dtype=float)
+        if np.any(g <= 0):
+            raise ValueError(f"only positive gains have normalised coordinates, got {g}")
+        b = cls.bounds()
+        log_lo, log_hi = np.log(b[:, 0]), np.log(b[:, 1])
+        return 2.0 * (np.log(g) - log_lo) / (log_hi - log_lo) - 1.0
+
     def to_array(self) -> np.ndarray:
         return np.array(astuple(self), dtype=float)
 
