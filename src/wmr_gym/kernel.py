@@ -20,6 +20,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import jit, parallel_jit
+from .angles import angle_of
 from .controllers.backstepping import backstepping_torques
 from .controllers.kinematic import frame_error, velocity_command
 from .controllers.pid import pid_output
@@ -133,7 +134,7 @@ def _control(
     """
     x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(ref_kind, ref, t)
     e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, cos_th, sin_th, c_r, s_r)
-    e3 = math.atan2(s3, c3)
+    e3 = angle_of(s3, c3)
     if ctrl == TORQUE:
         return ext_r, ext_l, e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
     v_c, w_c, v_c_dot, w_c_dot = velocity_command(
@@ -196,8 +197,8 @@ def _within_bounds(x, y, th, v, w):
 def record_sample(acc, zbuf, k, t, e1, e2, e3, z1, z2, tau_r, tau_l, dt, n_steps):
     """Fold sample k into the running metrics (the one definition of every integral metric).
 
-    Integrals of errors use the trapezoid rule over samples; energy sums the held torques over
-    the intervals [t_k, t_k + dt) inside the horizon; |z1|, |z2| go to ``zbuf`` for the 2% settling
+    Integrals of errors use the trapezoid rule over samples; energy and peak torque cover the
+    held torques of the intervals [t_k, t_k + dt) inside the horizon (k < n_steps); |z1|, |z2| go to ``zbuf`` for the 2% settling
     time, whose threshold is known only at the end.
     """
     ep = math.sqrt(e1 * e1 + e2 * e2)
@@ -210,11 +211,11 @@ def record_sample(acc, zbuf, k, t, e1, e2, e3, z1, z2, tau_r, tau_l, dt, n_steps
         acc[ACC_ITAE] += 0.5 * dt * (t_prev * ep_prev + t * ep)
         acc[ACC_IAE_HEADING] += 0.5 * dt * (eh_prev + eh)
         acc[ACC_ITAE_HEADING] += 0.5 * dt * (t_prev * eh_prev + t * eh)
-    if k < n_steps:
+    if k < n_steps:  # the last sample's torque is never applied inside the horizon
         acc[ACC_ENERGY] += dt * (tau_r * tau_r + tau_l * tau_l)
-    peak = max(abs(tau_r), abs(tau_l))
-    if peak > acc[ACC_PEAK]:
-        acc[ACC_PEAK] = peak
+        peak = max(abs(tau_r), abs(tau_l))
+        if peak > acc[ACC_PEAK]:
+            acc[ACC_PEAK] = peak
     if ep > TRACKING_TOLERANCE_POSITION or eh > TRACKING_TOLERANCE_HEADING:
         acc[ACC_LAST_UNSETTLED] = k
     acc[ACC_POSITION] = ep

@@ -8,7 +8,8 @@ Definitions (the kernel's :func:`~wmr_gym.kernel.record_sample` and
   |z1| <= 2% of max|z1| and |z2| <= 2% of max|z2| (the paper's 2% criterion);
 - ``settling_time_tracking`` [s]: the smallest t after which, at every later sample,
   e_p <= 0.02 m and |e3| <= 0.02 rad;
-- ``peak_torque`` [N m]: max over samples of max(|tau_R|, |tau_L|) as applied (after saturation);
+- ``peak_torque`` [N m]: max over samples of max(|tau_R|, |tau_L|) as applied (after saturation,
+  over the N held intervals; the last sample's torque is never applied inside the horizon);
 - ``itae_position`` [m s^2] = integral of t e_p dt, ``iae_position`` [m s] = integral of e_p dt,
   ``itae_heading`` [rad s^2], ``iae_heading`` [rad s] likewise for |e3| (trapezoid rule);
 - ``energy`` [N^2 m^2 s] = integral of (tau_R^2 + tau_L^2) dt over the held torques;

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
+from .angles import angle_of
 
 LINE, CIRCLE, FIGURE_EIGHT, SINUSOID = 0, 1, 2, 3
 N_REFERENCE_PARAMS = 8
@@ -92,7 +93,7 @@ def reference_frame(kind, p, t):
 def reference_state(kind, p, t):
     """(x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot) at time t [s], theta_r in (-pi, pi]."""
     x, y, c, s, v, omega, v_dot, omega_dot = reference_frame(kind, p, t)
-    return x, y, math.atan2(s, c), v, omega, v_dot, omega_dot
+    return x, y, angle_of(s, c), v, omega, v_dot, omega_dot
 
 
 @jit

@@ -45,11 +45,13 @@ class Scenario:
             raise ValueError(
                 f"duration must be a finite number of seconds > 0, got {self.duration!r}"
             )
-        values = (*self.initial_posture, *self.initial_velocity)
-        if len(self.initial_posture) != 3 or not all(math.isfinite(v) for v in values):
-            raise ValueError(
-                f"initial_posture must be 3 finite numbers (x, y, theta), got {self.initial_posture!r}"
-            )
+        for name, size, what in (
+            ("initial_posture", 3, "(x, y, theta)"),
+            ("initial_velocity", 2, "(v, omega)"),
+        ):
+            value = getattr(self, name)
+            if len(value) != size or not all(math.isfinite(v) for v in value):
+                raise ValueError(f"{name} must be {size} finite numbers {what}, got {value!r}")
 
     def initial_state(self) -> np.ndarray:
         """(x, y, theta, v, omega) at t = 0."""

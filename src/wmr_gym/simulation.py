@@ -178,7 +178,7 @@ class Trajectory:
         write_atomic_text(
             path,
             lambda f: np.savetxt(
-                f, self.data, delimiter=",", header=",".join(self.columns), comments="", fmt="%.10g"
+                f, self.data, delimiter=",", header=",".join(self.columns), comments="", fmt="%.17g"
             ),
         )
 

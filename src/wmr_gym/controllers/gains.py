@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import astuple, dataclass, fields
 from typing import Any, ClassVar
 
@@ -99,7 +100,7 @@ class Gains:
         converted = {}
         for n in names:
             v = values[n]
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
                 raise ValueError(f"gain {n!r} must be a number, got {v!r}")
             converted[n] = float(v)
         return cls(**converted)

@@ -13,12 +13,7 @@ from __future__ import annotations
 import math
 
 from .._jit import jit
-
-
-@jit
-def wrap_angle(angle):
-    """Angle wrapped to (-pi, pi] [rad]."""
-    return angle - 2.0 * math.pi * math.ceil((angle - math.pi) / (2.0 * math.pi))
+from ..angles import angle_of, wrap_angle  # noqa: F401  (wrap_angle is re-exported)
 
 
 @jit
@@ -38,7 +33,7 @@ def tracking_error(x, y, theta, x_r, y_r, theta_r):
     e1, e2, c3, s3 = frame_error(
         x_r - x, y_r - y, math.cos(theta), math.sin(theta), math.cos(theta_r), math.sin(theta_r)
     )
-    return e1, e2, math.atan2(s3, c3)
+    return e1, e2, angle_of(s3, c3)
 
 
 @jit
