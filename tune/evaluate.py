@@ -4,26 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 import wmr_gym
 from wmr_gym.controllers import CONTROLLERS
 
+from .args import positive_float, torque_limit_arg
 from .errors import CliError
 from .gains_io import resolve_gains_arg
-
-
-def positive_float(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be finite and > 0, got {text!r}")
-        return value
-
-    return parse
 
 
 def add_parser(sub) -> None:
@@ -33,10 +20,10 @@ def add_parser(sub) -> None:
     p.add_argument("--scenario", default="paper-origin", choices=list(wmr_gym.SCENARIOS))
     p.add_argument(
         "--torque-limit",
-        type=positive_float("--torque-limit"),
+        type=torque_limit_arg,
         default=None,
         metavar="NM",
-        help="per-wheel torque limit [N m] (default: none)",
+        help="per-wheel torque limit [N m] or 'none' (default: none)",
     )
     p.add_argument(
         "--dt",

@@ -9,28 +9,13 @@ import numpy as np
 import wmr_gym
 from wmr_gym.simulation import Trajectory
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def save_figure_atomic(fig, path: str | os.PathLike) -> None:
-    """Save a figure beside ``path`` and rename it into place."""
-    path = os.fspath(path)
-    tmp = os.path.join(os.path.dirname(os.path.abspath(path)), f".tmp-{os.path.basename(path)}")
-    fig.savefig(tmp, dpi=110, format=os.path.splitext(path)[1][1:] or "png")
-    os.replace(tmp, path)
+from .report import pyplot, save_figure
 
 
 def plot_run(traj: Trajectory, path: str | os.PathLike, title: str) -> None:
     """Four panels: path with reference (paper fig. 4/7/12), tracking errors e1-e3 (fig. 5/8/13),
     velocity errors z1, z2 (fig. 6/9/14) and wheel torques."""
-    plt = _pyplot()
+    plt = pyplot()
     scenario = wmr_gym.get_scenario(traj.scenario)
     t = traj["t"]
     t_ref = np.linspace(0.0, traj.duration, 400)
@@ -67,5 +52,4 @@ def plot_run(traj: Trajectory, path: str | os.PathLike, title: str) -> None:
     status = "DIVERGED" if traj.diverged else ""
     fig.suptitle(f"{title} {status}".strip())
     fig.tight_layout()
-    save_figure_atomic(fig, path)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -8,8 +8,8 @@ import os
 from pathlib import Path
 
 import wmr_gym
+from wmr_gym.atomic import write_atomic_text
 from wmr_gym.controllers import Gains, gains_class
-from wmr_gym.simulation import write_atomic_text
 
 from .errors import CliError
 

@@ -10,6 +10,8 @@ import numpy as np
 
 import wmr_gym
 
+from .perf_envs import format_envs, measure_envs
+
 
 def _best_time(fn, repeats: int) -> float:
     best = float("inf")
@@ -53,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
         raise CliError(f"--repeats must be >= 1, got {args.repeats}")
     result = measure_kernel(args.repeats)
+    result["envs"] = measure_envs(args.repeats)
     if args.json:
         print(json.dumps(result))
         return 0
@@ -63,4 +66,6 @@ def run(args: argparse.Namespace) -> int:
         f"simulate paper-origin ({result['simulate_steps']} steps, trajectory kept): "
         f"{result['simulate_paper_origin_s'] * 1e3:.2f} ms"
     )
+    for line in format_envs(result["envs"]):
+        print(line)
     return 0

@@ -15,10 +15,12 @@ from scipy import signal
 
 import wmr_gym
 from wmr_gym.analysis import pid_loop_poles
+from wmr_gym.atomic import write_atomic_text
 from wmr_gym.controllers import Gains
-from wmr_gym.simulation import Trajectory, write_atomic_text
+from wmr_gym.simulation import Trajectory
 
-from .figures import _pyplot, plot_run, save_figure_atomic
+from .figures import plot_run
+from .report import pyplot, save_figure
 
 PAPER_CLAIMS = {
     "backstepping": "velocity errors settle 'close to 0 s'; peak torque 0.8 N m",
@@ -80,7 +82,7 @@ def _uncoupled_loops_figure(path: str, gains: Gains) -> dict[str, float]:
         "loop 1 (v)": (B[0, 0], A[0, 0], gains.kp1, gains.ki1, gains.kd1),
         "loop 2 (omega)": (B[1, 0], A[1, 1], gains.kp2, gains.ki2, gains.kd2),
     }
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     settling = {}
     for name, (b, a, kp, ki, kd) in loops.items():
@@ -94,8 +96,7 @@ def _uncoupled_loops_figure(path: str, gains: Gains) -> dict[str, float]:
     ax.set_title("pole-placement PID on the uncoupled linear loops (eq. 12-16)")
     ax.legend()
     fig.tight_layout()
-    save_figure_atomic(fig, path)
-    plt.close(fig)
+    save_figure(fig, path)
     return settling
 
 

@@ -1,8 +1,9 @@
 """wmr-gym: modelling, control and automatic tuning of a differential-drive wheeled mobile robot
 whose centre of mass sits a distance ``a`` ahead of the wheel axle."""
 
+from . import envs  # noqa: F401  (registers the Gymnasium ids)
 from .controllers import BacksteppingGains, Gains, PIDGains, design_pid
-from .cost import CostWeights, cost_from_metrics
+from .cost import CostWeights, cost_from_metrics, mean_cost
 from .dynamics import jacobian, linearize
 from .metrics import compute_metrics
 from .params import RobotParams
@@ -34,6 +35,7 @@ __all__ = [
     "Trajectory",
     "compute_metrics",
     "cost_from_metrics",
+    "mean_cost",
     "design_pid",
     "get_scenario",
     "jacobian",

@@ -54,3 +54,20 @@ def cost_from_metrics(
     )
     capped = np.minimum(raw, w.cap)
     return np.where(np.asarray(metrics["diverged"], dtype=bool), w.diverged_penalty, capped)
+
+
+def mean_cost(
+    metrics: Mapping[str, np.ndarray], weights: CostWeights | None = None, axis: int = -1
+) -> np.ndarray:
+    """Cost of candidates scored on several scenarios (``metrics`` arrays of shape (..., S)).
+
+    Without divergence it is the mean of the per-run costs (each at most ``cap``). A candidate
+    that diverges on a fraction f > 0 of the scenarios costs ``cap + (penalty - cap) f``: more
+    than any candidate that never diverges, whatever S, and the penalty itself when S = 1.
+    """
+    w = weights or CostWeights()
+    per_run = cost_from_metrics(metrics, w)
+    fraction = np.asarray(metrics["diverged"], dtype=bool).mean(axis=axis)
+    return np.where(
+        fraction > 0, w.cap + (w.diverged_penalty - w.cap) * fraction, per_run.mean(axis=axis)
+    )

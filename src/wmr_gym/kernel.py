@@ -440,6 +440,7 @@ def _advance_member(
     n_steps,
     dt,
     i,
+    no_traj,
 ):
     advance(
         ctrl,
@@ -455,7 +456,7 @@ def _advance_member(
         cstate[i],
         acc[i],
         zbuf[i],
-        np.empty((0, N_COLUMNS)),
+        no_traj,
         k0[i],
         k1[i],
         n_steps,
@@ -487,6 +488,7 @@ def advance_batch(
     Persistent per-member arrays: ``state`` (B, 5), ``cstate`` (B, N_CONTROLLER_STATE), ``acc``
     (B, N_ACCUMULATORS), ``zbuf`` (B, n_steps + 1, 2); ``ext_tau`` (B, 2) is used by TORQUE.
     """
+    no_traj = np.empty((0, N_COLUMNS))
     for i in prange(gains.shape[0]):
         _advance_member(
             ctrl,
@@ -506,6 +508,7 @@ def advance_batch(
             n_steps,
             dt,
             i,
+            no_traj,
         )
 
 
@@ -529,6 +532,7 @@ def advance_batch_serial(
     dt,
 ):
     """:func:`advance_batch` on one thread, for a handful of members (no thread start-up)."""
+    no_traj = np.empty((0, N_COLUMNS))
     for i in range(gains.shape[0]):
         _advance_member(
             ctrl,
@@ -548,6 +552,7 @@ def advance_batch_serial(
             n_steps,
             dt,
             i,
+            no_traj,
         )
 
 

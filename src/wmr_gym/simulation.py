@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -12,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from . import kernel
+from .atomic import write_atomic_text
 from .controllers import Gains, gains_class
 from .metrics import compute_metrics, metrics_to_dict
 from .params import RobotParams
@@ -181,21 +181,6 @@ class Trajectory:
                 f, self.data, delimiter=",", header=",".join(self.columns), comments="", fmt="%.17g"
             ),
         )
-
-
-def write_atomic_text(path: str | os.PathLike, write) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def simulate(

@@ -1,0 +1,321 @@
+"""What the single and the vector environment share: their configuration, the persistent kernel
+arrays of a batch of robots, one decision step through the compiled kernel and the episode's cost.
+
+Timing: the physics and the control laws run at ``dt`` (1 ms); the agent decides every
+``period`` = n_sub dt, so decision j covers the samples [j n_sub, (j + 1) n_sub) and the last one
+also records the final sample t_N (the kernel evaluates it without integrating past it). With a
+constant action an episode therefore processes exactly the samples of ``simulate``.
+
+Cost: ``CostWeights.running`` of the kernel's accumulated ITAE and energy, capped at
+``CostWeights.cap``, is the cost so far; each step's reward is minus its increase, and a step that
+ends the episode by divergence or loss brings the return to ``-CostWeights.diverged_penalty``. So
+an episode's undiscounted return is ``-cost_from_metrics(info["metrics"])``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import kernel
+from ..controllers import Gains, gains_class
+from ..cost import CostWeights
+from ..scenarios import Scenario, get_scenario
+from ..simulation import build_batch, validate_dt, validate_torque_limit
+from .observation import end_flags, episode_metrics, observe, prepare_decision
+
+MODES = ("torque", "backstepping", "pid")
+DEFAULT_TORQUE_LIMIT = 1.0  # N m per wheel, torque mode
+DEFAULT_CONTROL_PERIOD = 0.01  # s, torque mode
+DEFAULT_DECISION_PERIOD = 0.1  # s, gains mode
+DEFAULT_MAX_POSITION_ERROR = 50.0  # m
+
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} must be a number > 0, got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Validated constructor arguments of an environment (see :class:`~wmr_gym.envs.WMREnv`)."""
+
+    controller: str
+    torque_limit: float | None
+    period: float
+    dt: float
+    n_sub: int
+    max_position_error: float
+    posture_noise: np.ndarray
+    weights: CostWeights
+
+    @property
+    def gains_mode(self) -> bool:
+        return self.controller != "torque"
+
+    @property
+    def gains_class(self) -> type[Gains] | None:
+        return gains_class(self.controller) if self.gains_mode else None
+
+    @property
+    def action_size(self) -> int:
+        return len(self.gains_class.names()) if self.gains_mode else 2
+
+
+def check_render_mode(render_mode: str | None, allowed: Sequence[str]) -> None:
+    """ValueError unless ``render_mode`` is None or one of ``allowed``."""
+    if render_mode is not None and render_mode not in allowed:
+        raise ValueError(f"render_mode must be None or one of {list(allowed)}, got {render_mode!r}")
+
+
+def make_config(
+    controller: str,
+    torque_limit: float | None | str,
+    control_period: float | None,
+    decision_period: float | None,
+    dt: float,
+    max_position_error: float,
+    initial_posture_noise: Sequence[float] | None,
+    cost_weights: CostWeights | None,
+) -> EnvConfig:
+    """Check the constructor arguments, naming the bad one; fill in the mode's defaults."""
+    if controller not in MODES:
+        raise ValueError(f"unknown controller {controller!r}; allowed: {', '.join(MODES)}")
+    gains_mode = controller != "torque"
+    dt = validate_dt(dt)
+    if gains_mode:
+        if control_period is not None:
+            raise ValueError("control_period is for controller='torque'; use decision_period")
+        name, period = "decision_period", decision_period or DEFAULT_DECISION_PERIOD
+        limit = None if torque_limit == "default" else torque_limit
+    else:
+        if decision_period is not None:
+            raise ValueError("decision_period is for the gains mode; use control_period")
+        name, period = "control_period", control_period or DEFAULT_CONTROL_PERIOD
+        limit = DEFAULT_TORQUE_LIMIT if torque_limit == "default" else torque_limit
+        if limit is None:
+            raise ValueError("torque mode needs a finite torque_limit (it scales the action)")
+    validate_torque_limit(limit)
+    period = _positive(name, period)
+    n_sub = round(period / dt)
+    if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:
+        raise ValueError(
+            f"{name} {period!r} s is not a whole number of physics steps dt = {dt!r} s"
+        )
+    noise = np.zeros(3) if initial_posture_noise is None else np.asarray(initial_posture_noise)
+    if noise.shape != (3,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+        raise ValueError(
+            "initial_posture_noise must be 3 finite half-widths >= 0 (x [m], y [m], theta [rad]), "
+            f"got {initial_posture_noise!r}"
+        )
+    weights = CostWeights() if cost_weights is None else cost_weights
+    if not isinstance(weights, CostWeights):
+        raise ValueError(f"cost_weights must be a CostWeights, got {cost_weights!r}")
+    return EnvConfig(
+        controller=controller,
+        torque_limit=None if limit is None else float(limit),
+        period=period,
+        dt=dt,
+        n_sub=n_sub,
+        max_position_error=_positive("max_position_error", max_position_error),
+        posture_noise=noise.astype(float),
+        weights=weights,
+    )
+
+
+def start_posture(
+    scenario: Scenario, rng: np.random.Generator, noise: np.ndarray, override: Any = None
+) -> np.ndarray:
+    """The initial posture (x, y, theta) of an episode: ``override`` if given (checked), else the
+    scenario's, perturbed by a uniform draw in [-noise, noise] from ``rng`` when noise is set
+    (``rng`` is not drawn from otherwise)."""
+    if override is not None:
+        posture = np.asarray(override, dtype=float)
+        if posture.shape != (3,) or not np.all(np.isfinite(posture)):
+            raise ValueError(
+                f"options['initial_posture'] must be 3 finite numbers (x, y, theta), got {override!r}"
+            )
+        return posture
+    posture = np.asarray(scenario.initial_posture, dtype=float)
+    if np.any(noise > 0):
+        posture = posture + rng.uniform(-noise, noise)
+    return posture
+
+
+def resolve_scenarios(scenario: Any, count: int) -> list[Scenario]:
+    """``count`` scenarios from one name/Scenario or a sequence of ``count`` of them."""
+    if isinstance(scenario, (str, Scenario)):
+        return [get_scenario(scenario)] * count
+    items = list(scenario)
+    if len(items) != count:
+        raise ValueError(f"{len(items)} scenarios given for {count} environments")
+    return [get_scenario(s) for s in items]
+
+
+class RobotBatch:
+    """B robots of one configuration: the kernel inputs (from ``build_batch``), the persistent
+    per-member arrays (state, controller memory, accumulators, |z| buffer, sample windows,
+    decision counters) and the latest observation, batch axis first."""
+
+    def __init__(self, config: EnvConfig, scenarios: list[Scenario], *, parallel: bool):
+        self.config = config
+        self._advance = kernel.advance_batch if parallel else kernel.advance_batch_serial
+        cls = config.gains_class
+        self.centre_gains = None if cls is None else cls.denormalize(np.zeros(config.action_size))
+        self.set_scenarios(scenarios)
+
+    def set_scenarios(self, scenarios: list[Scenario]) -> None:
+        """Rebuild the kernel inputs for these scenarios (one per member, one duration); every
+        member must be reset afterwards."""
+        cfg = self.config
+        size = len(scenarios)
+        if cfg.gains_mode:
+            gains = np.tile(self.centre_gains, (size, 1))
+        else:
+            gains = np.zeros((size, 0))
+        b = build_batch(
+            scenarios,
+            cfg.controller,
+            gains,
+            torque_limit=cfg.torque_limit,
+            dt=cfg.dt,
+        )
+        self.scenarios = list(scenarios)
+        self.batch = b
+        self.size = size
+        self.n_steps = b.n_steps
+        self.n_decisions = -(-b.n_steps // cfg.n_sub)
+        self.gains = b.gains
+        self.state = b.state0.copy()
+        self.cstate = np.zeros((size, kernel.N_CONTROLLER_STATE))
+        self.acc = kernel.new_accumulators(size)
+        self.zbuf = np.zeros((size, b.n_steps + 1, 2))
+        self.ext_tau = np.zeros((size, 2))
+        self.k0 = np.zeros(size, dtype=np.int64)
+        self.k1 = np.zeros(size, dtype=np.int64)
+        self.decision = np.zeros(size, dtype=np.int64)
+        self.obs = np.zeros((size, 10 if cfg.gains_mode else 8), dtype=np.float32)
+        self.position_error = np.zeros(size)
+        self.lost = np.zeros(size, dtype=np.bool_)
+        self.terminated = np.zeros(size, dtype=np.bool_)
+        self.at_horizon = np.zeros(size, dtype=np.bool_)
+        self.truncated = np.zeros(size, dtype=np.bool_)
+        self._torque_scale = 0.0 if cfg.torque_limit is None else cfg.torque_limit
+        # argument tuples of the compiled calls; the arrays are updated in place
+        self._advance_args = (
+            b.controller,
+            self.gains,
+            b.plant,
+            b.nominal,
+            b.ref_kind,
+            b.ref,
+            b.torque_limit,
+            self.ext_tau,
+            self.state,
+            self.cstate,
+            self.acc,
+            self.zbuf,
+            self.k0,
+            self.k1,
+            b.n_steps,
+            b.dt,
+        )
+        self._observe_args = (
+            cfg.gains_mode,
+            self.gains,
+            b.nominal,
+            b.ref_kind,
+            b.ref,
+            self.state,
+            self.k1,
+            b.n_steps,
+            b.dt,
+            self.obs,
+            self.position_error,
+        )
+
+    def reset_members(self, members: Any, postures: np.ndarray) -> None:
+        """Start new episodes for ``members`` (an index array or slice) at ``postures`` (m, 3)
+        with the scenarios' initial velocities; the gains in force become the box centre."""
+        self.state[members, :3] = postures
+        self.state[members, 3:] = self.batch.state0[members, 3:]
+        self.cstate[members] = 0.0
+        self.acc[members] = 0.0
+        self.acc[members, kernel.ACC_LAST_UNSETTLED] = -1.0
+        self.k0[members] = 0
+        self.k1[members] = 0
+        self.decision[members] = 0
+        if self.centre_gains is not None:
+            self.gains[members, : self.centre_gains.size] = self.centre_gains
+
+    def observe(self) -> None:
+        """Refresh ``obs`` and ``position_error`` of every member."""
+        observe(*self._observe_args)
+
+    def load(self, actions: np.ndarray, active: np.ndarray, all_active: bool) -> None:
+        """Validate the (B, k) float64 actions of the active members and set up their decision:
+        held torques or gains, sample windows. Nothing changes if an action is not finite."""
+        bad = prepare_decision(
+            actions,
+            not self.config.gains_mode,
+            self._torque_scale,
+            self.ext_tau,
+            active,
+            self.decision,
+            self.config.n_sub,
+            self.n_steps,
+            self.k0,
+            self.k1,
+        )
+        if bad >= 0:
+            member, column = divmod(bad, actions.shape[1])
+            raise ValueError(
+                f"action must be finite; got {actions[member, column]} at index {column}"
+                + (f" of environment {member}" if self.size > 1 else "")
+            )
+        if self.centre_gains is not None:
+            g = self.config.gains_class.denormalize(actions)
+            k = self.centre_gains.size
+            if all_active:
+                self.gains[:, :k] = g
+            else:
+                self.gains[active, :k] = g[active]
+
+    def advance(self, active: np.ndarray, max_steps: int) -> int:
+        """Run every member over its sample window through the compiled kernel, observe, and set
+        the episode-end flags ``lost``, ``terminated``, ``at_horizon`` and ``truncated`` (after
+        ``max_steps`` decisions or at the horizon) of the active members; returns how many
+        episodes ended (terminated or at the horizon)."""
+        self._advance(*self._advance_args)
+        observe(*self._observe_args)
+        return end_flags(
+            self.acc,
+            self.position_error,
+            active,
+            self.decision,
+            self.n_decisions,
+            max_steps,
+            self.config.max_position_error,
+            self.lost,
+            self.terminated,
+            self.at_horizon,
+            self.truncated,
+        )
+
+    def metrics(self, done: np.ndarray) -> np.ndarray:
+        """(B, N_METRICS) kernel metrics of the episodes that ended (rows where ``done``, zeros
+        elsewhere); lost members are marked diverged first."""
+        out = np.zeros((self.size, kernel.N_METRICS))
+        episode_metrics(self.acc, self.zbuf, done, self.lost, self.config.dt, self.n_steps, out)
+        return out
+
+    def gains_dict(self, member: int) -> dict[str, float]:
+        names = self.config.gains_class.names()
+        return dict(zip(names, self.gains[member, : len(names)].tolist(), strict=True))

@@ -1,0 +1,308 @@
+"""Native vector environment: N robots in one batch through the parallel compiled kernel."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import logger, spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .. import kernel
+from ..cost import CostWeights
+from ..metrics import metrics_to_dict
+from ..params import COM_OFFSET, TRACK_WIDTH
+from ..scenarios import Scenario
+from .core import (
+    DEFAULT_MAX_POSITION_ERROR,
+    RobotBatch,
+    check_render_mode,
+    make_config,
+    resolve_scenarios,
+    start_posture,
+)
+from .observation import observation_names, observation_space
+from .wmr_env import RESET_OPTIONS
+
+# From this many envs on, the threaded kernel beats the single-threaded one (thread start-up).
+PARALLEL_MIN_ENVS = 16
+
+
+class WMRVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~wmr_gym.envs.WMREnv` stepped as one batch.
+
+    Spaces, reward, episode end and arguments are those of :class:`~wmr_gym.envs.WMREnv`, with the
+    batch axis first: observations (num_envs, 8 or 10) float32, actions (num_envs, k), rewards
+    float64, terminations and truncations bool. All robots advance in one call of the compiled
+    kernel, threaded over members.
+
+    Differences from the single env:
+
+    * ``scenario`` may also be a sequence of ``num_envs`` scenarios sharing one duration.
+    * ``max_episode_steps`` (set by ``gymnasium.make_vec`` from the registration) truncates
+      episodes after that many steps, like ``TimeLimit`` on the single env.
+    * Autoreset (Gymnasium's default ``AutoresetMode.NEXT_STEP``): the step after a member's
+      episode ends returns its reset observation with reward 0, terminated and truncated False and
+      ignores its action. ``reset(seed=s)`` seeds member i with s + i (or takes a list of seeds),
+      so member i follows ``WMREnv.reset(seed=s + i)`` and later unseeded resets exactly.
+    * ``reset`` options apply to every member: ``scenario`` (one or a sequence), and
+      ``initial_posture`` of shape (3,) or (num_envs, 3) for this episode.
+    * ``info`` follows Gymnasium's vector convention: ``info["diverged"]``, ``info["gains"][name]``
+      and, for members whose episode ended on this step, ``info["metrics"][name]``, each a
+      (num_envs,) array with its ``"_name"`` mask.
+    * ``render_mode="rgb_array"``: ``render()`` returns a tuple of one frame per member.
+    * ``parallel``: advance the members in threads (``kernel.advance_batch``) or in one
+      (``kernel.advance_batch_serial``); default threads from ``PARALLEL_MIN_ENVS`` envs on.
+      Both give identical results.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        controller: str = "torque",
+        scenario: str | Scenario | Sequence[str | Scenario] = "paper-origin",
+        *,
+        torque_limit: float | None | str = "default",
+        control_period: float | None = None,
+        decision_period: float | None = None,
+        dt: float = 1e-3,
+        max_position_error: float = DEFAULT_MAX_POSITION_ERROR,
+        initial_posture_noise: Sequence[float] | None = None,
+        cost_weights: CostWeights | None = None,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        parallel: bool | None = None,
+    ):
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
+            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.config = make_config(
+            controller,
+            torque_limit,
+            control_period,
+            decision_period,
+            dt,
+            max_position_error,
+            initial_posture_noise,
+            cost_weights,
+        )
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.config.period))}
+        self.scenarios = resolve_scenarios(scenario, self.num_envs)
+        k = self.config.action_size
+        self.single_action_space = spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.single_observation_space = observation_space(self.config.gains_mode)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.observation_names = observation_names(self.config.gains_mode)
+        if parallel is None:
+            parallel = self.num_envs >= PARALLEL_MIN_ENVS
+        self.parallel = bool(parallel)
+        self._robots = RobotBatch(self.config, self.scenarios, parallel=self.parallel)
+        self._rngs: list[np.random.Generator] | None = None
+        self._capped_cost = np.zeros(self.num_envs)
+        self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
+        self._started = False
+        self._renderer = None
+        self._paths: dict[int, np.ndarray] = {}
+        self._trail = np.zeros((self.num_envs, 0, 2))
+        self._trail_len = np.zeros(self.num_envs, dtype=np.int64)
+
+    @property
+    def states(self) -> np.ndarray:
+        """A copy of the (num_envs, 5) true states (x, y, theta, v, omega)."""
+        return self._robots.state.copy()
+
+    def _seed(self, seed: int | Sequence[int] | None) -> None:
+        if seed is None:
+            if self._rngs is None:
+                self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
+            return
+        if isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds given for {self.num_envs} environments")
+        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+
+    def _info(self, diverged: np.ndarray) -> dict[str, Any]:
+        info: dict[str, Any] = {"diverged": diverged, "_diverged": self._all.copy()}
+        if self.config.gains_mode:
+            g = self._robots.gains
+            gains: dict[str, Any] = {}
+            for j, name in enumerate(self.config.gains_class.names()):
+                gains[name] = g[:, j].copy()
+                gains[f"_{name}"] = self._all.copy()
+            info["gains"] = gains
+            info["_gains"] = self._all.copy()
+        return info
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        options = {} if options is None else options
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {', '.join(unknown)}; allowed: {', '.join(RESET_OPTIONS)}"
+            )
+        scenarios = (
+            resolve_scenarios(options["scenario"], self.num_envs)
+            if "scenario" in options
+            else self.scenarios
+        )
+        override = options.get("initial_posture")
+        if override is not None:
+            override = np.asarray(override, dtype=float)
+            if override.ndim == 1:
+                override = np.broadcast_to(override, (self.num_envs, override.shape[0]))
+            if override.shape != (self.num_envs, 3):
+                raise ValueError(
+                    "options['initial_posture'] must have shape (3,) or "
+                    f"({self.num_envs}, 3), got {np.shape(options['initial_posture'])}"
+                )
+        self._seed(seed)
+        noise = self.config.posture_noise
+        postures = np.array(
+            [
+                start_posture(sc, rng, noise, None if override is None else override[i])
+                for i, (sc, rng) in enumerate(zip(scenarios, self._rngs, strict=True))
+            ]
+        )
+        r = self._robots
+        if scenarios is not self.scenarios:
+            r.set_scenarios(scenarios)
+            self.scenarios = scenarios
+            self._paths = {}
+        r.reset_members(slice(None), postures)
+        r.observe()
+        self._capped_cost[:] = 0.0
+        self._prev_done[:] = False
+        self._started = True
+        if self.render_mode is not None:
+            self._trail = np.zeros((self.num_envs, r.n_decisions + 1, 2))
+            self._trail[:, 0] = r.state[:, :2]
+            self._trail_len[:] = 1
+        return r.obs.copy(), self._info(np.zeros(self.num_envs, dtype=np.bool_))
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions, dtype=np.float64)
+        shape = (self.num_envs, self.config.action_size)
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+        r = self._robots
+        restart = self._prev_done
+        any_restart = bool(restart.any())
+        active = ~restart
+        r.load(a, active, not any_restart)
+        if any_restart:
+            members = np.flatnonzero(restart)
+            noise = self.config.posture_noise
+            if np.any(noise > 0):
+                postures = np.array(
+                    [start_posture(self.scenarios[i], self._rngs[i], noise) for i in members]
+                )
+            else:  # no draw: the scenarios' postures
+                postures = r.batch.state0[members, :3]
+            r.reset_members(members, postures)
+            self._capped_cost[members] = 0.0
+        max_steps = r.n_decisions if self.max_episode_steps is None else self.max_episode_steps
+        ended = r.advance(active, max_steps)
+        acc = r.acc
+        weights = self.config.weights
+        capped = np.minimum(
+            weights.running(
+                acc[:, kernel.ACC_ITAE], acc[:, kernel.ACC_ITAE_HEADING], acc[:, kernel.ACC_ENERGY]
+            ),
+            weights.cap,
+        )
+        terminated = r.terminated.copy()
+        truncated = r.truncated.copy()
+        rewards = self._capped_cost - np.where(terminated, weights.diverged_penalty, capped)
+        self._capped_cost = capped
+        info = self._info(terminated.copy())
+        if ended:
+            done = terminated | r.at_horizon
+            rows = r.metrics(done)
+            metrics: dict[str, Any] = {}
+            for name, values in metrics_to_dict(rows).items():
+                metrics[name] = values
+                metrics[f"_{name}"] = done.copy()
+            info["metrics"] = metrics
+            info["_metrics"] = done
+        self._prev_done = terminated | truncated
+        if self.render_mode is not None:
+            if any_restart:
+                self._trail_len[restart] = 0
+            rows_index = np.arange(self.num_envs)
+            self._trail[rows_index, self._trail_len] = r.state[:, :2]
+            self._trail_len += 1
+        return r.obs.copy(), rewards, terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            logger.warn("render() called without a render_mode; set render_mode='rgb_array'")
+            return None
+        from .render import SceneRenderer, reference_path
+
+        if self._renderer is None:
+            self._renderer = SceneRenderer(self.render_mode, self.metadata["render_fps"])
+        r = self._robots
+        frames = []
+        for i, sc in enumerate(self.scenarios):
+            key = id(sc)
+            if key not in self._paths:
+                self._paths[key] = reference_path(sc)
+            t = min(int(r.k1[i]), r.n_steps) * self.config.dt
+            target = sc.reference(t)[:2]
+            plant = r.batch.plant[i]
+            frames.append(
+                self._renderer.draw(
+                    self._paths[key],
+                    self._trail[i, : self._trail_len[i]],
+                    r.state[i],
+                    (float(target[0]), float(target[1])),
+                    float(plant[COM_OFFSET]),
+                    float(plant[TRACK_WIDTH]),
+                    f"{sc.name} [{i}], t = {t:.2f} s",
+                )
+            )
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

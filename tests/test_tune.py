@@ -1,0 +1,335 @@
+"""The gain search: objective, optimisers, determinism, checkpoint/resume, SIGINT, outputs, errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import pickle
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import wmr_gym
+from tune import main_job
+from tune.cli import main
+from tune.objective import Objective
+from tune.optimizers import OPTIMIZERS, make_optimizer
+from tune.report import non_dominated
+from tune.search import SearchConfig, run_search
+
+SCENARIOS = ("paper-origin", "paper-offset")
+
+
+def config(controller="backstepping", optimizer="cmaes", budget=60, popsize=10, seed=0, **kw):
+    cls = wmr_gym.controllers.gains_class(controller)
+    return SearchConfig(
+        controller=controller,
+        optimizer=optimizer,
+        scenarios=kw.pop("scenarios", ("paper-origin",)),
+        torque_limit=kw.pop("torque_limit", 0.3),
+        budget=budget,
+        popsize=popsize,
+        seed=seed,
+        start=cls.paper().to_dict(),
+        **kw,
+    )
+
+
+def history_without_time(history):
+    return [{k: v for k, v in h.items() if k != "wall_time_s"} for h in history]
+
+
+def read_history(path):
+    with open(path) as f:
+        return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in csv.DictReader(f)]
+
+
+def run_cli(*args, cwd=None, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-m", "tune", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+    )
+
+
+# --- objective -----------------------------------------------------------------------------------
+
+
+def test_objective_equals_direct_rollout_and_shared_cost():
+    obj = Objective("backstepping", SCENARIOS, torque_limit=0.3)
+    x = np.random.default_rng(1).uniform(-1, 1, (4, 5))
+    ev = obj.evaluate(x)
+    gains = wmr_gym.BacksteppingGains.denormalize(x)
+    np.testing.assert_array_equal(ev.gains, gains)
+    per_scenario = [
+        wmr_gym.cost_from_metrics(wmr_gym.rollout(s, "backstepping", gains, torque_limit=0.3))
+        for s in SCENARIOS
+    ]
+    np.testing.assert_allclose(ev.cost, np.mean(per_scenario, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(obj(x), ev.cost, rtol=0)
+
+
+def test_nsga2_objectives_split_the_cost_into_tracking_and_energy():
+    obj = Objective("pid", SCENARIOS, torque_limit=0.3)
+    ev = obj.evaluate(np.random.default_rng(2).uniform(-1, 1, (6, 9)))
+    ok = ~np.any(ev.metrics["diverged"], axis=1) & np.all(ev.scenario_cost < 5000, axis=1)
+    np.testing.assert_allclose(ev.objectives[ok].sum(axis=1), ev.cost[ok], rtol=1e-12)
+
+
+def test_frozen_gains_keep_their_start_values_exactly():
+    obj = Objective("pid", ("paper-origin",), freeze=("k1", "k2", "k3", "kd1", "kd2"))
+    assert obj.free_names == ("kp1", "ki1", "kp2", "ki2")
+    g = obj.gains(np.random.default_rng(3).uniform(-1, 1, (5, 4)))
+    paper = wmr_gym.PIDGains.paper().to_array()
+    frozen = [0, 1, 2, 5, 8]
+    np.testing.assert_array_equal(g[:, frozen], np.tile(paper[frozen], (5, 1)))
+    assert np.all(g[:, 5] == 0.0)  # kd1 = 0 stays 0, below its log-coordinate box
+    assert len(np.unique(g[:, 3])) == 5
+
+
+def test_start_point_is_the_normalised_start_clipped_into_the_box():
+    obj = Objective("pid", ("paper-origin",))
+    x0 = obj.x0
+    assert np.all((x0 >= -1) & (x0 <= 1))
+    assert x0[5] == -1.0 and x0[8] == -1.0  # kd1 = kd2 = 0 start at the low bound
+    paper = wmr_gym.PIDGains.paper().to_array()
+    np.testing.assert_allclose(
+        obj.gains(x0)[0, [0, 1, 2, 3, 4, 6, 7]], paper[[0, 1, 2, 3, 4, 6, 7]]
+    )
+
+
+# --- optimisers and the search loop --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_every_optimizer_stays_in_the_box_and_within_budget(name):
+    opt = make_optimizer(name, np.zeros(5), 10, 0)
+    for _ in range(3):
+        x = opt.ask()
+        assert x.shape[1] == 5 and len(x) <= 10
+        assert np.all((x >= -1) & (x <= 1))
+        cost = np.sum(x**2, axis=1)
+        opt.tell(x, cost, np.stack([cost, np.sum((x - 0.5) ** 2, axis=1)], axis=1))
+    result = run_search(config(optimizer=name, budget=65), None, progress=False)
+    assert result.status == "complete"
+    assert result.state.generation == 6 and len(result.state.history) == 6
+    assert result.state.evaluations <= 65
+    assert np.isfinite(result.state.best_cost)
+    assert result.summary["best"]["metrics"]["cost"] == result.state.best_cost
+
+
+@pytest.mark.parametrize("name", ["cmaes", "ga", "nsga2"])
+def test_optimizers_improve_on_the_hand_tuned_gains(name):
+    result = run_search(config(optimizer=name, budget=100), None, progress=False)
+    assert result.state.best_cost < result.summary["hand_tuned"]["metrics"]["cost"]
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_same_seed_same_result_other_seed_other_result(name):
+    a, b = (run_search(config(optimizer=name, seed=4), None, progress=False) for _ in range(2))
+    c = run_search(config(optimizer=name, seed=5), None, progress=False)
+    assert history_without_time(a.state.history) == history_without_time(b.state.history)
+    assert a.best_gains == b.best_gains
+    assert history_without_time(a.state.history) != history_without_time(c.state.history)
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_resume_ends_exactly_like_an_uninterrupted_run(tmp_path, name):
+    cfg = config(optimizer=name, budget=80, scenarios=SCENARIOS)
+    whole = run_search(cfg, tmp_path / "whole", progress=False)
+    part = run_search(
+        cfg, tmp_path / "part", progress=False, should_stop=lambda s: s.generation == 3
+    )
+    assert part.status == "interrupted" and part.state.generation == 3
+    assert json.loads((tmp_path / "part" / "summary.json").read_text())["status"] == "interrupted"
+    resumed = run_search(cfg, tmp_path / "part", resume=True, progress=False)
+    assert resumed.status == "complete" and resumed.state.generation == 8
+    assert resumed.best_gains == whole.best_gains
+    assert history_without_time(resumed.state.history) == history_without_time(whole.state.history)
+    assert read_history(tmp_path / "part" / "history.csv") == read_history(
+        tmp_path / "whole" / "history.csv"
+    )
+    for name_ in ("best_gains.json", *(["pareto.csv"] if name == "nsga2" else [])):
+        assert (tmp_path / "part" / name_).read_text() == (tmp_path / "whole" / name_).read_text()
+
+
+def test_outputs_of_a_run(tmp_path):
+    out = tmp_path / "run"
+    rc = main(["tune", "--controller", "pid", "--optimizer", "nsga2", "--budget", "60",
+               "--popsize", "12", "--out", str(out), "--no-progress"])  # fmt: skip
+    assert rc == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {"best_gains.json", "history.csv", "summary.json", "convergence.png",
+                     "pareto.csv", "pareto.png", "checkpoint.pkl"}  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) >= {"settings", "best", "hand_tuned"}
+    assert summary["settings"]["scenarios"] == list(SCENARIOS)
+    assert summary["settings"]["torque_limit"] == 0.3
+    assert summary["hand_tuned"]["gains"] == wmr_gym.PIDGains.paper().to_dict()
+    for key in ("best", "hand_tuned"):
+        assert set(summary[key]["metrics"]["scenarios"]) == set(SCENARIOS)
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    assert len(rows) == 5 and [int(r["evaluations"]) for r in rows][-1] <= 60
+    assert all(float(r["best_cost"]) <= float(r["median_cost"]) for r in rows)
+    pareto = np.loadtxt(out / "pareto.csv", delimiter=",", skiprows=1, ndmin=2)
+    objectives = pareto[:, 9:11]
+    assert len(non_dominated(objectives)) == len(objectives)
+    checkpoint = pickle.loads((out / "checkpoint.pkl").read_bytes())
+    assert checkpoint["state"].generation == 5
+
+
+def test_non_dominated_keeps_the_front_once():
+    points = np.array([[1, 5], [2, 2], [3, 3], [5, 1], [2, 2], [1, 6]], dtype=float)
+    assert non_dominated(points).tolist() == [0, 1, 3]
+
+
+def test_best_gains_load_in_evaluate_and_gains_from_dict(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["tune", "--controller", "backstepping", "--scenario", "paper-offset",
+               "--budget", "40", "--out", str(out), "--no-progress", "--json"])  # fmt: skip
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["timing"]["evaluations_this_run"] == 40
+    gains_doc = json.loads((out / "best_gains.json").read_text())
+    record = wmr_gym.BacksteppingGains.from_dict(gains_doc["gains"])
+    assert record.to_dict() == doc["best"]["gains"]
+    rc = main(["evaluate", "--controller", "backstepping", "--gains", str(out / "best_gains.json"),
+               "--scenario", "paper-offset", "--torque-limit", "0.3", "--json"])  # fmt: skip
+    assert rc == 0
+    metrics = json.loads(capsys.readouterr().out)["metrics"]
+    expected = doc["best"]["metrics"]["scenarios"]["paper-offset"]
+    assert metrics == {k: v for k, v in expected.items() if k != "cost"}
+
+
+def test_resume_with_other_settings_is_refused(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    base = ["tune", "--controller", "backstepping", "--scenario", "paper-origin", "--out", out,
+            "--no-progress"]  # fmt: skip
+    assert main([*base, "--budget", "20"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--budget", "30", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "budget" in err
+
+
+# --- bad input -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--controller", "lqr"], "invalid choice: 'lqr'"),
+        (["--controller", "pid", "--optimizer", "pso"], "invalid choice: 'pso'"),
+        (["--controller", "pid", "--scenario", "moon"], "invalid choice: 'moon'"),
+        (["--controller", "pid", "--freeze", "k1,kx"], "unknown pid gain(s) kx"),
+        (["--controller", "pid", "--budget", "9"], "below one generation"),
+        (["--controller", "pid", "--popsize", "30", "--budget", "29"], "below one generation"),
+        (["--controller", "pid", "--torque-limit", "0"], "--torque-limit must be finite and > 0"),
+        (
+            ["--controller", "pid", "--torque-limit", "-0.3"],
+            "--torque-limit must be finite and > 0",
+        ),
+        (["--controller", "pid", "--start", "START"], "missing pid gain(s)"),
+        (["--controller", "pid", "--resume"], "no checkpoint"),
+    ],
+)
+def test_bad_input_is_one_line_status_2_and_writes_nothing(tmp_path, capsys, args, fragment):
+    (tmp_path / "start.json").write_text('{"controller": "pid", "gains": {"k1": 1.0}}')
+    out = tmp_path / "out"
+    args = [str(tmp_path / "start.json") if a == "START" else a for a in args]
+    assert main(["tune", *args, "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("\n") == 1 and fragment in captured.err
+    assert not out.exists()
+
+
+def test_malformed_start_file_from_the_command_line(tmp_path):
+    (tmp_path / "start.json").write_text("{not json")
+    proc = run_cli("tune", "--controller", "backstepping", "--start", "start.json", "--out", "o",
+                   cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stdout == "" and proc.stderr.count("\n") == 1
+    assert "start.json" in proc.stderr and "not valid JSON" in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["start.json"]
+
+
+# --- interrupt -----------------------------------------------------------------------------------
+
+
+def test_sigint_writes_checkpoint_and_best_so_far_and_exits_130(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tune", "tune", "--controller", "backstepping",
+         "--scenario", "paper-origin", "--budget", "20000", "--out", str(out), "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "checkpoint.pkl").exists():
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "--resume" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    state = pickle.loads((out / "checkpoint.pkl").read_bytes())["state"]
+    assert 1 <= state.generation < 2000 and state.generation == summary["generations"]
+    for name in ("best_gains.json", "history.csv", "convergence.png"):
+        assert (out / name).exists()
+    assert len(read_history(out / "history.csv")) == state.generation
+
+
+# --- main job and benchmark ----------------------------------------------------------------------
+
+
+def test_main_job_writes_both_controllers_and_prints_the_table(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(main_job, "MAIN_BUDGET", 20)
+    monkeypatch.setattr(main_job, "ORIGIN_BUDGET", 10)
+    assert main_job.run_main_job(out=tmp_path, progress=False) == 0
+    text = capsys.readouterr().out
+    for word in ("backstepping", "pid", "hand-tuned", "tuned on paper-origin", "settle track"):
+        assert word in text
+    for controller in ("backstepping", "pid"):
+        for folder in (controller, f"{controller}-paper-origin"):
+            summary = json.loads((tmp_path / folder / "summary.json").read_text())
+            assert summary["settings"]["torque_limit"] == 0.3
+            assert summary["settings"]["optimizer"] == "cmaes"
+    assert (tmp_path / "table.md").read_text().startswith("# Tuned vs hand-tuned")
+
+
+def test_bench_optimizers_writes_its_table(tmp_path, capsys):
+    out = tmp_path / "cmp.md"
+    rc = main(["bench-optimizers", "--controller", "backstepping", "--seeds", "2", "--budget", "20",
+               "--scenario", "paper-origin", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    text = out.read_text()
+    for name in ("cmaes", "ga", "random", "median best cost"):
+        assert name in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["backstepping", "pid"])
+def test_cmaes_and_ga_beat_random_at_equal_budget(controller):
+    def median(name):
+        costs = [
+            run_search(config(controller, name, budget=300, popsize=20, seed=s,
+                              scenarios=SCENARIOS), None, progress=False).state.best_cost
+            for s in range(3)
+        ]  # fmt: skip
+        return np.median(costs)
+
+    floor = median("random")
+    assert median("cmaes") < floor
+    assert median("ga") < floor

@@ -1,0 +1,192 @@
+"""``python -m tune bench-optimizers``: every optimiser at the same budget over several seeds, the
+median best cost reported against random search (the floor every optimiser must beat)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import wmr_gym
+from wmr_gym.atomic import write_atomic_bytes
+from wmr_gym.controllers import CONTROLLERS, gains_class
+
+from . import report
+from .args import torque_limit_arg
+from .errors import CliError
+from .optimizers import OPTIMIZERS, default_popsize
+from .search import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig, run_search
+
+DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "bench-optimizers",
+        help="compare the optimisers at equal budget, median over seeds",
+    )
+    p.add_argument(
+        "--controller",
+        action="append",
+        choices=sorted(CONTROLLERS),
+        help="controller (repeatable; default: both)",
+    )
+    p.add_argument(
+        "--optimizers",
+        default="cmaes,ga,random",
+        metavar="NAME,...",
+        help=f"comma-separated, from {', '.join(OPTIMIZERS)} (default cmaes,ga,random)",
+    )
+    p.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per optimiser (default 5)")
+    p.add_argument("--budget", type=int, default=500, help="evaluations per run (default 500)")
+    p.add_argument(
+        "--scenario",
+        action="append",
+        choices=list(wmr_gym.SCENARIOS),
+        metavar="NAME",
+        help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)})",
+    )
+    p.add_argument(
+        "--torque-limit",
+        type=torque_limit_arg,
+        default=PAPER_TORQUE_LIMIT,
+        metavar="NM",
+        help=f"per-wheel torque limit [N m] or 'none' (default {PAPER_TORQUE_LIMIT})",
+    )
+    p.add_argument("--out", default=os.fspath(DEFAULT_OUT), help="Markdown report to write")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def compare(
+    controllers: list[str],
+    optimizers: list[str],
+    seeds: int,
+    budget: int,
+    scenarios: tuple[str, ...],
+    torque_limit: float | None,
+) -> dict:
+    """``{controller: {optimizer: {"costs": [per seed], "median": ..., "seconds": ...}}}``, plus
+    ``{controller: {"hand-tuned": {"cost": ...}}}``: the paper's gains under the same settings."""
+    out: dict = {}
+    for controller in controllers:
+        cls = gains_class(controller)
+        out[controller] = {}
+        for name in optimizers:
+            costs, t0 = [], time.perf_counter()
+            for seed in range(seeds):
+                config = SearchConfig(
+                    controller=controller,
+                    optimizer=name,
+                    scenarios=scenarios,
+                    torque_limit=torque_limit,
+                    budget=budget,
+                    popsize=default_popsize(name, len(cls.names())),
+                    seed=seed,
+                    start=cls.paper().to_dict(),
+                )
+                result = run_search(config, None, progress=False)
+                costs.append(result.state.best_cost)
+                hand_tuned = result.summary["hand_tuned"]["metrics"]["cost"]
+                print(
+                    f"{controller} {name} seed {seed}: best cost {costs[-1]:.4g}",
+                    file=sys.stderr,
+                )
+            out[controller][name] = {
+                "costs": costs,
+                "median": float(np.median(costs)),
+                "seconds": time.perf_counter() - t0,
+            }
+        out[controller]["hand-tuned"] = {"cost": hand_tuned}
+    return out
+
+
+def markdown(results: dict, settings: dict) -> str:
+    lines = [
+        "# Optimiser comparison at equal budget",
+        "",
+        f"Command: `{settings['command']}`",
+        "",
+        f"Budget {settings['budget']} evaluations per run, seeds 0..{settings['seeds'] - 1}, "
+        f"scenarios {', '.join(settings['scenarios'])}, torque limit "
+        f"{settings['torque_limit']} N m. Cost: the mean over scenarios of the shared tuning cost "
+        "(wmr_gym.cost); lower is better. `vs random` is the median best cost divided by random "
+        "search's.",
+        "",
+    ]
+    rows = []
+    for controller, by_opt in results.items():
+        floor = by_opt.get("random", {}).get("median")
+        for name, r in by_opt.items():
+            if name == "hand-tuned":
+                rows.append([controller, "hand-tuned (paper)", f"{r['cost']:.4g}", "", "", "", ""])
+                continue
+            ratio = f"{r['median'] / floor:.3g}" if floor else "-"
+            rows.append(
+                [
+                    controller,
+                    name,
+                    f"{r['median']:.4g}",
+                    f"{min(r['costs']):.4g}",
+                    f"{max(r['costs']):.4g}",
+                    ratio,
+                    f"{r['seconds']:.1f}",
+                ]
+            )
+    lines.append(
+        report.markdown_table(
+            ["controller", "optimizer", "median best cost", "min", "max", "vs random", "time [s]"],
+            rows,
+        )
+    )
+    return "\n".join(lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    controllers = list(dict.fromkeys(args.controller or sorted(CONTROLLERS)))
+    optimizers = [n.strip() for n in args.optimizers.split(",") if n.strip()]
+    unknown = [n for n in optimizers if n not in OPTIMIZERS]
+    if unknown or not optimizers:
+        raise CliError(
+            f"--optimizers: unknown {', '.join(unknown) or '(none given)'}; "
+            f"allowed: {', '.join(OPTIMIZERS)}"
+        )
+    if args.seeds < 1:
+        raise CliError(f"--seeds must be >= 1, got {args.seeds}")
+    for controller in controllers:
+        n = len(gains_class(controller).names())
+        for name in optimizers:
+            if args.budget < default_popsize(name, n):
+                raise CliError(
+                    f"--budget {args.budget} is below one generation of {name} "
+                    f"({default_popsize(name, n)} evaluations)"
+                )
+    out = Path(args.out)
+    if out.is_dir():
+        raise CliError(f"--out {args.out!r} is a folder; give a Markdown file name")
+    scenarios = tuple(dict.fromkeys(args.scenario or PAPER_SCENARIOS))
+    results = compare(
+        controllers, optimizers, args.seeds, args.budget, scenarios, args.torque_limit
+    )
+    settings = {
+        "command": "python -m tune " + shlex.join(sys.argv[1:]),
+        "budget": args.budget,
+        "seeds": args.seeds,
+        "scenarios": list(scenarios),
+        "torque_limit": args.torque_limit,
+    }
+    text = markdown(results, settings)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic_bytes(out, text.encode())
+    if args.json:
+        print(json.dumps({"settings": settings, "results": results}))
+    else:
+        print(text, end="")
+        print(f"written to {os.fspath(out)}")
+    return 0

@@ -1,0 +1,100 @@
+"""Throughput of the Gymnasium environments for ``python -m tune perf``.
+
+In one process: the time per ``step`` of ``gymnasium.make("wmr_gym/WMRTorque-v0")`` (10 physics
+steps inside) against ``gymnasium.make("CartPole-v1")``, both with their default wrappers, and the
+env-steps per second of the native vector env at 256 envs (each env-step is 10 physics steps).
+Targets (README): WMRTorque step <= 1.5x a CartPole step; vector env >= 1e6 env-steps/s.
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import wmr_gym  # noqa: F401  (registers the ids)
+
+TORQUE_ID = "wmr_gym/WMRTorque-v0"
+STEP_RATIO_TARGET = 1.5
+VECTOR_TARGET = 1e6  # env-steps/s
+VECTOR_ENVS = 256
+
+
+def _seconds_per_step(env, action, steps: int) -> float:
+    """Mean wall time of one ``step`` over ``steps`` steps, resetting on episode end."""
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    return (time.perf_counter() - t0) / steps
+
+
+def measure_envs(repeats: int = 5) -> dict:
+    """Per-step times of CartPole-v1 and WMRTorque-v0 through ``gymnasium.make`` (interleaved
+    rounds, best of ``repeats``) and the vector env's throughput at 256 envs (best of
+    2 ``repeats`` short rounds); a first untimed round warms each up (compilation, caches).
+    The torque action is zero, so that episodes run to the horizon."""
+    cartpole = gym.make("CartPole-v1")
+    torque = gym.make(TORQUE_ID)
+    physics_per_step = torque.unwrapped.config.n_sub
+    action = np.zeros(2, dtype=np.float32)  # the robot idles: episodes run to the horizon
+    steps = 20_000
+    cartpole.reset(seed=0)
+    torque.reset(seed=0)
+    _seconds_per_step(cartpole, 1, steps)
+    _seconds_per_step(torque, action, steps)
+    cartpole_s = wmr_s = float("inf")
+    for _ in range(repeats):
+        cartpole_s = min(cartpole_s, _seconds_per_step(cartpole, 1, steps))
+        wmr_s = min(wmr_s, _seconds_per_step(torque, action, steps))
+    cartpole.close()
+    torque.close()
+
+    vec = gym.make_vec(TORQUE_ID, num_envs=VECTOR_ENVS, vectorization_mode="vector_entry_point")
+    actions = np.zeros((VECTOR_ENVS, 2), dtype=np.float32)
+    vec.reset(seed=0)
+    vector_steps = 250  # short rounds: the best one is least disturbed by other processes
+    best = float("inf")
+    for round_ in range(2 * repeats + 1):  # round 0 warms up; the env autoresets
+        t0 = time.perf_counter()
+        for _ in range(vector_steps):
+            vec.step(actions)
+        if round_:
+            best = min(best, (time.perf_counter() - t0) / vector_steps)
+    vec.close()
+    env_steps = VECTOR_ENVS / best
+    return {
+        "cartpole_step_us": cartpole_s * 1e6,
+        "wmr_torque_step_us": wmr_s * 1e6,
+        "step_ratio": wmr_s / cartpole_s,
+        "step_ratio_target": STEP_RATIO_TARGET,
+        "physics_steps_per_env_step": physics_per_step,
+        "vector_num_envs": VECTOR_ENVS,
+        "vector_env_steps_per_s": env_steps,
+        "vector_physics_steps_per_s": env_steps * physics_per_step,
+        "vector_target_env_steps_per_s": VECTOR_TARGET,
+    }
+
+
+def format_envs(result: dict) -> list[str]:
+    """Human-readable lines of :func:`measure_envs`' result."""
+
+    def verdict(ok: bool) -> str:
+        return "meets target" if ok else "MISSES target"
+
+    ratio = result["step_ratio"]
+    rate = result["vector_env_steps_per_s"]
+    return [
+        f"env step through gymnasium.make ({result['physics_steps_per_env_step']} physics steps "
+        "inside WMRTorque):",
+        f"  CartPole-v1          {result['cartpole_step_us']:8.2f} us/step",
+        f"  wmr_gym/WMRTorque-v0 {result['wmr_torque_step_us']:8.2f} us/step "
+        f"({ratio:.2f}x CartPole; target <= {result['step_ratio_target']:g}x: "
+        f"{verdict(ratio <= result['step_ratio_target'])})",
+        f"vector env, {result['vector_num_envs']} envs: {rate / 1e6:.3f} M env-steps/s = "
+        f"{result['vector_physics_steps_per_s'] / 1e6:.2f} M physics steps/s "
+        f"(target >= {result['vector_target_env_steps_per_s'] / 1e6:g} M env-steps/s: "
+        f"{verdict(rate >= result['vector_target_env_steps_per_s'])})",
+    ]
