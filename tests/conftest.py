@@ -38,13 +38,7 @@ def _open_loop(plant, state0, torques, dt, n_steps):
     for k in range(n_steps):
         k0[0], k1[0] = k, k + 1
         kernel.advance_batch_serial(
-            b.controller,
-            b.gains,
-            b.plant,
-            b.nominal,
-            b.ref_kind,
-            b.ref,
-            b.torque_limit,
+            *b.inputs,
             ext_tau,
             state,
             cstate,

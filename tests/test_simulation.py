@@ -100,13 +100,7 @@ def test_batched_env_path_in_chunks_equals_simulate():
     for k0 in range(0, b.n_steps + 1, 250):
         k1 = min(k0 + 250, b.n_steps + 1)
         kernel.advance_batch(
-            b.controller,
-            b.gains,
-            b.plant,
-            b.nominal,
-            b.ref_kind,
-            b.ref,
-            b.torque_limit,
+            *b.inputs,
             ext_tau,
             state,
             cstate,

@@ -100,6 +100,20 @@ class Batch:
     def size(self) -> int:
         return self.gains.shape[0]
 
+    @property
+    def inputs(self) -> tuple:
+        """The leading arguments of every batch call of the kernel, in its order: controller,
+        gains, plant, nominal, ref_kind, ref, torque_limit."""
+        return (
+            self.controller,
+            self.gains,
+            self.plant,
+            self.nominal,
+            self.ref_kind,
+            self.ref,
+            self.torque_limit,
+        )
+
 
 def build_batch(
     scenarios: Sequence[Scenario],
@@ -245,13 +259,7 @@ def run_batch(batch: Batch) -> np.ndarray:
     """(B, N_METRICS) metrics of every member over the whole horizon."""
     out = np.empty((batch.size, kernel.N_METRICS))
     kernel.rollout_batch(
-        batch.controller,
-        batch.gains,
-        batch.plant,
-        batch.nominal,
-        batch.ref_kind,
-        batch.ref,
-        batch.torque_limit,
+        *batch.inputs,
         batch.state0,
         batch.n_steps,
         batch.dt,

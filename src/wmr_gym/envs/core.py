@@ -210,13 +210,7 @@ class RobotBatch:
         self._torque_scale = 0.0 if cfg.torque_limit is None else cfg.torque_limit
         # argument tuples of the compiled calls; the arrays are updated in place
         self._advance_args = (
-            b.controller,
-            self.gains,
-            b.plant,
-            b.nominal,
-            b.ref_kind,
-            b.ref,
-            b.torque_limit,
+            *b.inputs,  # self.gains is b.gains: actions write into it in place
             self.ext_tau,
             self.state,
             self.cstate,
