@@ -7,6 +7,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numba import vectorize
+
+
+@vectorize(["float64(float64, float64, float64, float64, float64, float64)"], cache=True)
+def running_cost(position, heading, energy_weight, itae_position, itae_heading, energy):
+    """The uncapped cost position * ITAE_position + heading * ITAE_heading + energy_weight *
+    energy: the one formula, a ufunc that broadcasts over arrays and compiles into the envs'
+    per-decision reward loop."""
+    return position * itae_position + heading * itae_heading + energy_weight * energy
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,9 @@ class CostWeights:
 
     def running(self, itae_position, itae_heading, energy):
         """The uncapped cost of accumulated integrals (scalars or arrays)."""
-        return self.position * itae_position + self.heading * itae_heading + self.energy * energy
+        return running_cost(
+            self.position, self.heading, self.energy, itae_position, itae_heading, energy
+        )
 
 
 def cost_from_metrics(

@@ -94,17 +94,12 @@ N_METRICS = len(METRIC_NAMES)
 N_ACCUMULATORS = 11
 
 
-def new_accumulators(batch: int) -> np.ndarray:
-    """Fresh (batch, N_ACCUMULATORS) accumulators."""
+@jit
+def new_accumulators(batch):
+    """Fresh (batch, N_ACCUMULATORS) accumulators: zero sums, no unsettled sample yet."""
     acc = np.zeros((batch, N_ACCUMULATORS))
     acc[:, ACC_LAST_UNSETTLED] = -1.0
     return acc
-
-
-@jit
-def _reset_accumulators(acc):
-    acc[:] = 0.0
-    acc[ACC_LAST_UNSETTLED] = -1.0
 
 
 @jit
@@ -359,8 +354,7 @@ def simulate_member(
     """Whole horizon of one member with its trajectory kept; returns the number of rows written."""
     state = state0.copy()
     cstate = np.zeros(N_CONTROLLER_STATE)
-    acc = np.zeros(N_ACCUMULATORS)
-    _reset_accumulators(acc)
+    acc = new_accumulators(1)[0]
     zbuf = np.empty((n_steps + 1, 2))
     advance(
         ctrl,
@@ -395,8 +389,7 @@ def rollout_batch(
     for i in prange(gains.shape[0]):
         state = state0[i].copy()
         cstate = np.zeros(N_CONTROLLER_STATE)
-        acc = np.zeros(N_ACCUMULATORS)
-        _reset_accumulators(acc)
+        acc = new_accumulators(1)[0]
         zbuf = np.empty((n_steps + 1, 2))
         advance(
             ctrl,
@@ -560,8 +553,7 @@ def advance_batch_serial(
 def metrics_from_rows(rows, n_steps, dt, diverged, out):
     """The metrics of a recorded trajectory (rows in TRAJECTORY_COLUMNS order), through the same
     accumulators as the kernel."""
-    acc = np.zeros(N_ACCUMULATORS)
-    _reset_accumulators(acc)
+    acc = new_accumulators(1)[0]
     zbuf = np.empty((max(rows.shape[0], 1), 2))
     for k in range(rows.shape[0]):
         r = rows[k]

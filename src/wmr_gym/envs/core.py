@@ -26,7 +26,7 @@ from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
-from .observation import end_flags, episode_metrics, observe, prepare_decision
+from .observation import end_flags, episode_metrics, observe, prepare_decision, step_rewards
 
 MODES = ("torque", "backstepping", "pid")
 DEFAULT_TORQUE_LIMIT = 1.0  # N m per wheel, torque mode
@@ -207,6 +207,7 @@ class RobotBatch:
         self.terminated = np.zeros(size, dtype=np.bool_)
         self.at_horizon = np.zeros(size, dtype=np.bool_)
         self.truncated = np.zeros(size, dtype=np.bool_)
+        self.capped_cost = np.zeros(size)
         self._torque_scale = 0.0 if cfg.torque_limit is None else cfg.torque_limit
         # argument tuples of the compiled calls; the arrays are updated in place
         self._advance_args = (
@@ -241,8 +242,8 @@ class RobotBatch:
         self.state[members, :3] = postures
         self.state[members, 3:] = self.batch.state0[members, 3:]
         self.cstate[members] = 0.0
-        self.acc[members] = 0.0
-        self.acc[members, kernel.ACC_LAST_UNSETTLED] = -1.0
+        self.acc[members] = kernel.new_accumulators(1)
+        self.capped_cost[members] = 0.0
         self.k0[members] = 0
         self.k1[members] = 0
         self.decision[members] = 0
@@ -302,6 +303,24 @@ class RobotBatch:
             self.at_horizon,
             self.truncated,
         )
+
+    def rewards(self) -> np.ndarray:
+        """(B,) rewards of the decision just advanced (:func:`step_rewards`); members reset this
+        step earn 0."""
+        w = self.config.weights
+        rewards = np.empty(self.size)
+        step_rewards(
+            self.acc,
+            self.terminated,
+            w.position,
+            w.heading,
+            w.energy,
+            w.cap,
+            w.diverged_penalty,
+            self.capped_cost,
+            rewards,
+        )
+        return rewards
 
     def metrics(self, done: np.ndarray) -> np.ndarray:
         """(B, N_METRICS) kernel metrics of the episodes that ended (rows where ``done``, zeros

@@ -15,7 +15,8 @@ from gymnasium import spaces
 
 from .._jit import jit
 from ..controllers.kinematic import frame_error, velocity_command
-from ..kernel import ACC_DIVERGED, finalize_metrics
+from ..cost import running_cost
+from ..kernel import ACC_DIVERGED, ACC_ENERGY, ACC_ITAE, ACC_ITAE_HEADING, finalize_metrics
 from ..params import COM_OFFSET
 from ..references import reference_frame
 
@@ -152,6 +153,25 @@ def end_flags(
         if terminated[i] or at_horizon[i]:
             ended += 1
     return ended
+
+
+@jit
+def step_rewards(acc, terminated, position, heading, energy, cap, penalty, capped_cost, rewards):
+    """Rewards of the decision just advanced: minus each member's increase of the cost so far
+    (:func:`~wmr_gym.cost.running_cost` of its accumulators with the weights, capped at ``cap``);
+    a terminated member's reward brings its return to ``-penalty``. ``capped_cost`` is updated."""
+    for i in range(acc.shape[0]):
+        cost = running_cost(
+            position,
+            heading,
+            energy,
+            acc[i, ACC_ITAE],
+            acc[i, ACC_ITAE_HEADING],
+            acc[i, ACC_ENERGY],
+        )
+        capped = min(cost, cap)
+        rewards[i] = capped_cost[i] - (penalty if terminated[i] else capped)
+        capped_cost[i] = capped
 
 
 @jit

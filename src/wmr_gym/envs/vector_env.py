@@ -11,7 +11,6 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import kernel
 from ..cost import CostWeights
 from ..metrics import metrics_to_dict
 from ..params import COM_OFFSET, TRACK_WIDTH
@@ -123,7 +122,6 @@ class WMRVectorEnv(VectorEnv):
         self.parallel = bool(parallel)
         self._robots = RobotBatch(self.config, self.scenarios, parallel=self.parallel)
         self._rngs: list[np.random.Generator] | None = None
-        self._capped_cost = np.zeros(self.num_envs)
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
         self._all = np.ones(self.num_envs, dtype=np.bool_)
         self._started = False
@@ -205,7 +203,6 @@ class WMRVectorEnv(VectorEnv):
             self._paths = {}
         r.reset_members(slice(None), postures)
         r.observe()
-        self._capped_cost[:] = 0.0
         self._prev_done[:] = False
         self._started = True
         if self.render_mode is not None:
@@ -238,21 +235,11 @@ class WMRVectorEnv(VectorEnv):
             else:  # no draw: the scenarios' postures
                 postures = r.batch.state0[members, :3]
             r.reset_members(members, postures)
-            self._capped_cost[members] = 0.0
         max_steps = r.n_decisions if self.max_episode_steps is None else self.max_episode_steps
         ended = r.advance(active, max_steps)
-        acc = r.acc
-        weights = self.config.weights
-        capped = np.minimum(
-            weights.running(
-                acc[:, kernel.ACC_ITAE], acc[:, kernel.ACC_ITAE_HEADING], acc[:, kernel.ACC_ENERGY]
-            ),
-            weights.cap,
-        )
+        rewards = r.rewards()
         terminated = r.terminated.copy()
         truncated = r.truncated.copy()
-        rewards = self._capped_cost - np.where(terminated, weights.diverged_penalty, capped)
-        self._capped_cost = capped
         info = self._info(terminated.copy())
         if ended:
             done = terminated | r.at_horizon

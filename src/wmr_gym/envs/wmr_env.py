@@ -9,7 +9,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import logger, spaces
 
-from .. import kernel
 from ..cost import CostWeights
 from ..metrics import metrics_to_dict
 from ..params import COM_OFFSET, TRACK_WIDTH
@@ -200,7 +199,6 @@ class WMREnv(gym.Env):
         self._action = np.zeros((1, k))
         self._action_shape = (k,)
         self._active = np.ones(1, dtype=np.bool_)
-        self._capped_cost = 0.0
         self._ended = True
         self._renderer = None
         self._path = None
@@ -249,7 +247,6 @@ class WMREnv(gym.Env):
             self._path = None
         r.reset_members(0, posture)
         r.observe()
-        self._capped_cost = 0.0
         self._ended = False
         info: dict[str, Any] = {"diverged": False}
         if self.config.gains_mode:
@@ -274,18 +271,8 @@ class WMREnv(gym.Env):
         r = self._robots
         r.load(self._action, self._active, True)
         ended = r.advance(self._active, r.n_decisions)
-        acc = r.acc[0]
-        weights = self.config.weights
-        previous = self._capped_cost
-        capped = min(
-            weights.running(
-                acc[kernel.ACC_ITAE], acc[kernel.ACC_ITAE_HEADING], acc[kernel.ACC_ENERGY]
-            ),
-            weights.cap,
-        )
-        self._capped_cost = capped
+        reward = float(r.rewards()[0])
         terminated = bool(r.terminated[0])
-        reward = float(previous - (weights.diverged_penalty if terminated else capped))
         info: dict[str, Any] = {"diverged": terminated}
         if self.config.gains_mode:
             info["gains"] = r.gains_dict(0)
