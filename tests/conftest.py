@@ -1,4 +1,8 @@
-"""Shared fixtures: the paper's parameter set and the kernel's open-loop (torque-mode) plant."""
+"""Shared fixtures: the paper's parameter set, one independent model of the plant (eq. 9 and the
+kinematics, written out from DESIGN.md section 1, not from ``wmr_gym.dynamics``) and the
+kernel's open-loop (torque-mode) plant."""
+
+from __future__ import annotations
 
 import numpy as np
 import pytest
@@ -7,9 +11,58 @@ from wmr_gym import LineReference, RobotParams, Scenario, kernel
 from wmr_gym.simulation import build_batch
 
 
+class DesignModel:
+    """DESIGN.md section 1 from the RobotParams fields alone; numpy, so it takes arrays.
+
+    State s = (x, y, theta, v, omega), torques (tau_R, tau_L) held.
+    """
+
+    def __init__(self, p: RobotParams):
+        self.m, self.inertia = p.mass, p.inertia
+        self.r, self.L, self.a = p.wheel_radius, p.track_width, p.com_offset
+        self.j = self.m * self.a**2 + self.inertia  # m a^2 + I
+
+    def velocity_rates(self, v, w, tau_r, tau_l):
+        """(v_dot, omega_dot) of eq. (9)."""
+        m, r, a, j = self.m, self.r, self.a, self.j
+        v_dot = a * w * w + (tau_r + tau_l) / (m * r)
+        w_dot = -(m * a / j) * v * w + self.L * (tau_r - tau_l) / (2 * r * j)
+        return v_dot, w_dot
+
+    def rates(self, s, tau_r, tau_l):
+        x, y, th, v, w = s
+        a = self.a
+        v_dot, w_dot = self.velocity_rates(v, w, tau_r, tau_l)
+        return [
+            v * np.cos(th) - a * w * np.sin(th),
+            v * np.sin(th) + a * w * np.cos(th),
+            w,
+            v_dot,
+            w_dot,
+        ]
+
+    def rhs(self, tau_r, tau_l):
+        """``f(t, s)`` for scipy's solve_ivp under held torques."""
+        return lambda t, s: self.rates(s, tau_r, tau_l)
+
+    def energy(self, v, w):
+        """E = 1/2 m v^2 + 1/2 (m a^2 + I) omega^2 [J]."""
+        return 0.5 * self.m * v**2 + 0.5 * self.j * w**2
+
+    def power(self, v, w, tau_r, tau_l):
+        """dE/dt of the energy identity [W]."""
+        return (v * (tau_r + tau_l) + w * 0.5 * self.L * (tau_r - tau_l)) / self.r
+
+
 @pytest.fixture
 def params() -> RobotParams:
     return RobotParams.paper()
+
+
+@pytest.fixture
+def design(params) -> DesignModel:
+    """The independent model of the paper's robot."""
+    return DesignModel(params)
 
 
 def _open_loop(plant, state0, torques, dt, n_steps):
@@ -27,30 +80,15 @@ def _open_loop(plant, state0, torques, dt, n_steps):
     )
     b = build_batch([sc], "torque", np.zeros((1, 1)), dt=dt)
     assert b.n_steps == n_steps
-    state = b.state0.copy()
-    cstate = np.zeros((1, kernel.N_CONTROLLER_STATE))
-    acc = kernel.new_accumulators(1)
-    zbuf = np.empty((1, n_steps + 1, 2))
-    ext_tau = np.array([torques], dtype=float)
-    k0, k1 = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
+    ms = kernel.new_member_state(b.state0, n_steps)
+    ms.ext_tau[0] = torques
     out = np.empty((n_steps + 1, 5))
-    out[0] = state[0]
+    out[0] = ms.state[0]
     for k in range(n_steps):
-        k0[0], k1[0] = k, k + 1
-        kernel.advance_batch_serial(
-            *b.inputs,
-            ext_tau,
-            state,
-            cstate,
-            acc,
-            zbuf,
-            k0,
-            k1,
-            n_steps,
-            dt,
-        )
-        out[k + 1] = state[0]
-    assert acc[0, kernel.ACC_DIVERGED] == 0.0
+        ms.k0[0], ms.k1[0] = k, k + 1
+        kernel.advance_batch_serial(b.members, ms, b.horizon)
+        out[k + 1] = ms.state[0]
+    assert ms.acc[0, kernel.ACC.diverged] == 0.0
     return out
 
 

@@ -11,32 +11,6 @@ from wmr_gym import RobotParams, get_scenario, jacobian, linearize, simulate
 from wmr_gym.dynamics import input_power, kinetic_energy, state_rate, velocity_rate
 
 
-def design_rhs(p: RobotParams, tau_r: float, tau_l: float):
-    """DESIGN.md section 1 written out from the RobotParams fields, torques held."""
-    m, inertia, r, L, a = p.mass, p.inertia, p.wheel_radius, p.track_width, p.com_offset
-    j = m * a * a + inertia
-
-    def rhs(t, s):
-        x, y, th, v, w = s
-        return [
-            v * math.cos(th) - a * w * math.sin(th),
-            v * math.sin(th) + a * w * math.cos(th),
-            w,
-            a * w * w + (tau_r + tau_l) / (m * r),
-            -(m * a / j) * v * w + L * (tau_r - tau_l) / (2 * r * j),
-        ]
-
-    return rhs
-
-
-def energy(p: RobotParams, v, w):
-    return 0.5 * p.mass * v**2 + 0.5 * (p.mass * p.com_offset**2 + p.inertia) * w**2
-
-
-def power(p: RobotParams, v, w, tau_r, tau_l):
-    return (v * (tau_r + tau_l) + w * 0.5 * p.track_width * (tau_r - tau_l)) / p.wheel_radius
-
-
 def run(name, controller, duration, dt):
     return simulate(get_scenario(name, duration=duration), controller, dt=dt)
 
@@ -85,25 +59,25 @@ def test_com_on_the_axle_is_allowed():
 # --- pointwise model -----------------------------------------------------------------------------
 
 
-def test_state_rate_is_the_design_model_at_random_points(params):
+def test_state_rate_is_the_design_model_at_random_points(params, design):
     rng = np.random.default_rng(0)
     c = params.coefficients()
     for s in rng.normal(size=(20, 7)) * [3, 3, 4, 2, 5, 0.3, 0.3]:
-        expected = design_rhs(params, s[5], s[6])(0.0, s[:5])
+        expected = design.rates(s[:5], s[5], s[6])
         np.testing.assert_allclose(state_rate(*s, c), expected, rtol=1e-13, atol=1e-13)
 
 
-def test_kinetic_energy_and_input_power_match_their_definitions(params):
+def test_kinetic_energy_and_input_power_match_their_definitions(params, design):
     rng = np.random.default_rng(1)
     c = params.coefficients()
     for v, w, tr, tl in rng.normal(size=(20, 4)) * [2, 5, 0.3, 0.3]:
-        assert kinetic_energy(v, w, c) == pytest.approx(energy(params, v, w), rel=1e-14)
+        assert kinetic_energy(v, w, c) == pytest.approx(design.energy(v, w), rel=1e-14)
         assert input_power(v, w, tr, tl, c) == pytest.approx(
-            power(params, v, w, tr, tl), rel=1e-13, abs=1e-13
+            design.power(v, w, tr, tl), rel=1e-13, abs=1e-13
         )
 
 
-def test_power_is_the_time_derivative_of_energy_pointwise(params):
+def test_power_is_the_time_derivative_of_energy_pointwise(params, design):
     """dE/dt = m v v_dot + (m a^2 + I) omega omega_dot: the a omega^2 and -c v omega terms do no
     work (V_bar is skew-symmetric), so only the torques change the energy."""
     rng = np.random.default_rng(2)
@@ -112,18 +86,18 @@ def test_power_is_the_time_derivative_of_energy_pointwise(params):
     for v, w, tr, tl in rng.normal(size=(20, 4)) * [2, 5, 0.3, 0.3]:
         v_dot, w_dot = velocity_rate(v, w, tr, tl, c)
         assert params.mass * v * v_dot + j * w * w_dot == pytest.approx(
-            power(params, v, w, tr, tl), rel=1e-10, abs=1e-12
+            design.power(v, w, tr, tl), rel=1e-10, abs=1e-12
         )
 
 
-def test_jacobian_is_annihilated_by_the_constraint_and_maps_to_posture_rate(params):
+def test_jacobian_is_annihilated_by_the_constraint_and_maps_to_posture_rate(params, design):
     a = params.com_offset
     for theta in (-2.0, 0.0, 0.4, 3.0):
         J = jacobian(theta, params)
         constraint = np.array([-math.sin(theta), math.cos(theta), -a])
         np.testing.assert_allclose(constraint @ J, 0.0, atol=1e-16)
         v, w = 0.8, -1.7
-        expected = design_rhs(params, 0.0, 0.0)(0.0, [0.0, 0.0, theta, v, w])[:3]
+        expected = design.rates([0.0, 0.0, theta, v, w], 0.0, 0.0)[:3]
         np.testing.assert_allclose(J @ [v, w], expected, rtol=1e-14, atol=1e-15)
 
 
@@ -192,7 +166,7 @@ def test_opposite_torques_with_com_on_the_axle_spin_the_robot_in_place(open_loop
     np.testing.assert_allclose(states[:, 2], 0.2 + 0.5 * omega_dot * t**2, rtol=1e-12)
 
 
-def test_opposite_torques_with_offset_com_make_the_axle_creep_forward(params, open_loop):
+def test_opposite_torques_with_offset_com_make_the_axle_creep_forward(params, design, open_loop):
     """No force acts along the body axis, yet v_dot = a omega^2 > 0; omega obeys
     omega_dot = -c v omega + b u2."""
     tau, dt, n = 1e-3, 1e-3, 2000
@@ -202,9 +176,8 @@ def test_opposite_torques_with_offset_com_make_the_axle_creep_forward(params, op
     creep = cumulative_trapezoid(params.com_offset * w**2, t, initial=0.0)
     np.testing.assert_allclose(v, creep, atol=1e-6 * v[-1])  # trapezoid rule: O(dt^2)
     assert np.all(np.diff(v) > 0)
-    b, c = params.omega_gain, params.coriolis
     sol = solve_ivp(
-        lambda _, s: [params.com_offset * s[1] ** 2, -c * s[0] * s[1] + b * 2 * tau],
+        lambda _, s: design.velocity_rates(s[0], s[1], tau, -tau),
         (0, t[-1]),
         [0.0, 0.0],
         method="DOP853",
@@ -228,12 +201,14 @@ def test_larger_right_wheel_torque_turns_left_and_swapping_wheels_mirrors_the_mo
     np.testing.assert_allclose(left, mirror, rtol=1e-13, atol=1e-15)
 
 
-def test_kernel_plant_matches_a_second_integrator_with_fourth_order_error(params, open_loop):
+def test_kernel_plant_matches_a_second_integrator_with_fourth_order_error(
+    params, design, open_loop
+):
     state0 = [0.3, -0.2, 0.5, 0.4, -1.0]
     torques = (0.004, -0.001)
     T = 2.0
     sol = solve_ivp(
-        design_rhs(params, *torques),
+        design.rhs(*torques),
         (0, T),
         state0,
         method="DOP853",
@@ -252,20 +227,22 @@ def test_kernel_plant_matches_a_second_integrator_with_fourth_order_error(params
 # --- invariants along closed-loop runs -----------------------------------------------------------
 
 
-def trapezoid_work(p, traj):
+def trapezoid_work(design, traj):
     """Work of the held torque over each [t_k, t_k+1), trapezoid rule on the sampled v, omega."""
     v, w = traj["v"], traj["omega"]
     tr, tl = traj["tau_r"][:-1], traj["tau_l"][:-1]
-    return 0.5 * traj.dt * (power(p, v[:-1], w[:-1], tr, tl) + power(p, v[1:], w[1:], tr, tl))
+    return (
+        0.5 * traj.dt * (design.power(v[:-1], w[:-1], tr, tl) + design.power(v[1:], w[1:], tr, tl))
+    )
 
 
 @pytest.mark.parametrize("controller", ["backstepping", "pid"])
-def test_energy_change_equals_input_work_cumulatively_to_second_order(params, controller):
+def test_energy_change_equals_input_work_cumulatively_to_second_order(design, controller):
     discrepancies = []
     for dt in (1e-3, 5e-4):
         traj = run("paper-origin", controller, 3.0, dt)
-        work = trapezoid_work(params, traj)
-        e = energy(params, traj["v"], traj["omega"])
+        work = trapezoid_work(design, traj)
+        e = design.energy(traj["v"], traj["omega"])
         drift = np.cumsum(np.diff(e) - work)
         scale = np.sum(np.abs(work))
         assert np.max(np.abs(drift)) < 1e-4 * scale
@@ -274,35 +251,30 @@ def test_energy_change_equals_input_work_cumulatively_to_second_order(params, co
 
 
 @pytest.mark.parametrize("controller", ["backstepping", "pid"])
-def test_energy_change_equals_input_work_over_each_step(params, controller):
+def test_energy_change_equals_input_work_over_each_step(design, controller):
     """Per step, with the end-corrected trapezoid rule (dE/dt's derivative under the held torque
     from the model), the balance holds to RK4's accuracy."""
     traj = run("paper-origin", controller, 3.0, 1e-3)
-    p, dt = params, traj.dt
+    dt = traj.dt
     v, w = traj["v"], traj["omega"]
     tr, tl = traj["tau_r"][:-1], traj["tau_l"][:-1]
-    j = p.mass * p.com_offset**2 + p.inertia
 
     def power_rate(v, w):
-        v_dot = p.com_offset * w**2 + (tr + tl) / (p.mass * p.wheel_radius)
-        w_dot = -(p.mass * p.com_offset / j) * v * w + p.track_width * (tr - tl) / (
-            2 * p.wheel_radius * j
-        )
-        return power(p, v_dot, w_dot, tr, tl)
+        return design.power(*design.velocity_rates(v, w, tr, tl), tr, tl)
 
-    work = trapezoid_work(p, traj) + dt**2 / 12 * (
+    work = trapezoid_work(design, traj) + dt**2 / 12 * (
         power_rate(v[:-1], w[:-1]) - power_rate(v[1:], w[1:])
     )
-    delta = np.diff(energy(p, v, w))
+    delta = np.diff(design.energy(v, w))
     assert np.max(np.abs(delta - work)) < 1e-5 * np.max(np.abs(delta))
 
 
 @pytest.mark.parametrize("name", ["paper-origin", "paper-offset"])
-def test_energy_change_equals_input_work_at_small_dt(params, name):
+def test_energy_change_equals_input_work_at_small_dt(design, name):
     traj = run(name, "backstepping", 0.5, 1e-4)
     assert not traj.diverged
-    work = trapezoid_work(params, traj)
-    drift = np.cumsum(np.diff(energy(params, traj["v"], traj["omega"])) - work)
+    work = trapezoid_work(design, traj)
+    drift = np.cumsum(np.diff(design.energy(traj["v"], traj["omega"])) - work)
     assert np.max(np.abs(drift)) < 1e-5 * np.sum(np.abs(work))
 
 

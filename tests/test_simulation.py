@@ -92,31 +92,18 @@ def test_batched_env_path_in_chunks_equals_simulate():
     gains = random_gains("pid", 2, seed=2)
     dt = 1e-3
     b = build_batch([scenario] * gains.shape[0], "pid", gains, dt=dt)
-    state, cstate = b.state0.copy(), np.zeros((b.size, kernel.N_CONTROLLER_STATE))
-    acc = kernel.new_accumulators(b.size)
-    zbuf = np.empty((b.size, b.n_steps + 1, 2))
-    ext_tau = np.zeros((b.size, 2))
+    ms = kernel.new_member_state(b.state0, b.n_steps)
     trajs = [simulate(scenario, "pid", row, dt=dt) for row in gains]
     for k0 in range(0, b.n_steps + 1, 250):
         k1 = min(k0 + 250, b.n_steps + 1)
-        kernel.advance_batch(
-            *b.inputs,
-            ext_tau,
-            state,
-            cstate,
-            acc,
-            zbuf,
-            np.full(b.size, k0),
-            np.full(b.size, k1),
-            b.n_steps,
-            b.dt,
-        )
+        ms.k0[:], ms.k1[:] = k0, k1
+        kernel.advance_batch(b.members, ms, b.horizon)
         for i, traj in enumerate(trajs):
             if k1 <= b.n_steps:  # state at sample k1, before its control
-                np.testing.assert_array_equal(state[i], traj.data[k1, 1:6])
+                np.testing.assert_array_equal(ms.state[i], traj.data[k1, 1:6])
     out = np.empty(kernel.N_METRICS)
     for i, traj in enumerate(trajs):
-        kernel.finalize_metrics(acc[i], zbuf[i], dt, b.n_steps, out)
+        kernel.finalize_metrics(ms.acc[i], ms.zbuf[i], b.horizon, out)
         np.testing.assert_allclose(out, metric_vector(compute_metrics(traj)), rtol=1e-12, atol=0)
 
 

@@ -16,17 +16,7 @@ import math
 import numpy as np
 
 from ._jit import jit
-from .params import (
-    COM_OFFSET,
-    CORIOLIS,
-    MASS,
-    OMEGA_GAIN,
-    TRACK_WIDTH,
-    V_GAIN,
-    WHEEL_RADIUS,
-    YAW_INERTIA_AXLE,
-    RobotParams,
-)
+from .params import COEF, RobotParams
 
 
 @jit
@@ -43,15 +33,19 @@ def posture_rate(cos_theta, sin_theta, v, omega, a):
 @jit
 def velocity_rate(v, omega, tau_r, tau_l, coef):
     """(v_dot, omega_dot) of the reduced dynamics M_bar nu_dot + V_bar nu = B_bar tau (eq. 9)."""
-    v_dot = coef[COM_OFFSET] * omega * omega + coef[V_GAIN] * (tau_r + tau_l)  # eq. (9), row 1
-    omega_dot = -coef[CORIOLIS] * v * omega + coef[OMEGA_GAIN] * (tau_r - tau_l)  # eq. (9), row 2
+    v_dot = coef[COEF.com_offset] * omega * omega + coef[COEF.v_gain] * (
+        tau_r + tau_l
+    )  # eq. (9), row 1
+    omega_dot = -coef[COEF.coriolis] * v * omega + coef[COEF.omega_gain] * (
+        tau_r - tau_l
+    )  # eq. (9), row 2
     return v_dot, omega_dot
 
 
 @jit
 def state_rate(x, y, theta, v, omega, tau_r, tau_l, coef):
     """Time derivative of the full state (x, y, theta, v, omega) under held torques."""
-    xd, yd, thd = posture_rate(math.cos(theta), math.sin(theta), v, omega, coef[COM_OFFSET])
+    xd, yd, thd = posture_rate(math.cos(theta), math.sin(theta), v, omega, coef[COEF.com_offset])
     vd, wd = velocity_rate(v, omega, tau_r, tau_l, coef)
     return xd, yd, thd, vd, wd
 
@@ -59,14 +53,14 @@ def state_rate(x, y, theta, v, omega, tau_r, tau_l, coef):
 @jit
 def kinetic_energy(v, omega, coef):
     """E = 1/2 m v^2 + 1/2 (m a^2 + I) omega^2 [J]."""
-    return 0.5 * coef[MASS] * v * v + 0.5 * coef[YAW_INERTIA_AXLE] * omega * omega
+    return 0.5 * coef[COEF.mass] * v * v + 0.5 * coef[COEF.yaw_inertia_axle] * omega * omega
 
 
 @jit
 def input_power(v, omega, tau_r, tau_l, coef):
     """dE/dt = (v (tau_R + tau_L) + omega (L/2)(tau_R - tau_L)) / r [W]; V_bar does no work."""
-    return (v * (tau_r + tau_l) + omega * 0.5 * coef[TRACK_WIDTH] * (tau_r - tau_l)) / coef[
-        WHEEL_RADIUS
+    return (v * (tau_r + tau_l) + omega * 0.5 * coef[COEF.track_width] * (tau_r - tau_l)) / coef[
+        COEF.wheel_radius
     ]
 
 

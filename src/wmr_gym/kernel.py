@@ -1,8 +1,14 @@
 """The compiled closed-loop kernel: one implementation behind simulate, rollout and the envs.
 
-Every batch array has the batch axis first, one row per member, and each member carries its own
-gains, plant parameters, the controller's nominal parameters, reference, torque limit and state,
-so that a batch can mix (gains, scenario variant) pairs and separate plant from model.
+Data (batch axis first, one row per member, each layout declared once below as an index table):
+
+- :class:`Members`, what a member is: controller kind, gains, plant and nominal coefficients,
+  reference, torque limit. A batch can mix (gains, scenario variant) pairs and separate the plant
+  from the controller's model of it.
+- :class:`MemberState`, what a member carries between calls: plant state, controller memory,
+  metric accumulators, the |z| window of the velocity settling time, the external (torque-mode)
+  wheel torques and the sample window [k0, k1) of the next call.
+- :class:`Horizon`, what the batch shares: number of steps and step length.
 
 Timing: samples t_k = k dt, k = 0..N. At each sample the controller sees the state, its torques
 are saturated and held over [t_k, t_k + dt) while a fixed-step RK4 advances the plant; the last
@@ -10,28 +16,48 @@ sample t_N is evaluated (for the metrics and the trajectory row) but not integra
 
 A member whose state or torque turns non-finite, or whose state leaves the bounds below, stops
 where it is and is flagged diverged; its metrics cover the samples before that.
+
+Each batch loop is one Python function compiled twice (:func:`~wmr_gym._jit.twin_builds`):
+threaded over members, and on one thread for a handful of members.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import prange
 
-from ._jit import jit, parallel_jit
+from ._jit import jit, twin_builds
 from .angles import angle_of
+from .controllers import BacksteppingGains, PIDGains
 from .controllers.backstepping import backstepping_torques
 from .controllers.kinematic import frame_error, velocity_command
 from .controllers.pid import pid_output
 from .dynamics import posture_rate, state_rate, velocity_rate, wheel_torques
-from .params import COM_OFFSET
+from .layouts import index_table
+from .params import COEF
 from .references import reference_frame
 
 BACKSTEPPING, PID, TORQUE = 0, 1, 2
 CONTROLLER_KINDS = {"backstepping": BACKSTEPPING, "pid": PID, "torque": TORQUE}
-MAX_GAINS = 9
-N_CONTROLLER_STATE = 4  # integral of z1, integral of z2, previous z1, previous z2
+
+# Gain slots: each controller's record declares its field order; the kinematic law reads the
+# slots both records share.
+BACKSTEPPING_GAIN = index_table("BacksteppingGain", BacksteppingGains.names())
+PID_GAIN = index_table("PIDGain", PIDGains.names())
+KINEMATIC_GAIN = index_table("KinematicGain", ("k1", "k2", "k3"))
+for _record in (BacksteppingGains, PIDGains):
+    if _record.names()[: len(KINEMATIC_GAIN)] != KINEMATIC_GAIN._fields:
+        raise ImportError(f"{_record.__name__} must start with the kinematic gains k1, k2, k3")
+MAX_GAINS = max(len(BACKSTEPPING_GAIN), len(PID_GAIN))
+
+STATE_NAMES = ("x", "y", "theta", "v", "omega")
+STATE = index_table("StateSlot", STATE_NAMES)
+MEMORY = index_table(
+    "MemorySlot", ("integral_z1", "integral_z2", "previous_z1", "previous_z2")
+)  # the PID's integrals and previous errors
 
 # Bounds beyond which a state counts as diverged (far above anything a working loop reaches: the
 # paper's gains on paper-offset with unbounded torque command speeds of about 800 m/s).
@@ -45,11 +71,7 @@ VELOCITY_SETTLING_FRACTION = 0.02  # the paper's 2% criterion
 
 TRAJECTORY_COLUMNS = (
     "t",
-    "x",
-    "y",
-    "theta",
-    "v",
-    "omega",
+    *STATE_NAMES,
     "tau_r",
     "tau_l",
     "e1",
@@ -60,7 +82,8 @@ TRAJECTORY_COLUMNS = (
     "v_c",
     "omega_c",
 )
-N_COLUMNS = len(TRAJECTORY_COLUMNS)
+COLUMN = index_table("Column", TRAJECTORY_COLUMNS)
+N_COLUMNS = len(COLUMN)
 
 METRIC_NAMES = (
     "settling_time_velocity",
@@ -75,87 +98,160 @@ METRIC_NAMES = (
     "final_heading_error",
     "diverged",
 )
-N_METRICS = len(METRIC_NAMES)
+METRIC = index_table("Metric", METRIC_NAMES)
+N_METRICS = len(METRIC)
 
-# Running accumulators of the metrics, one row per member.
-(
-    ACC_IAE,
-    ACC_ITAE,
-    ACC_IAE_HEADING,
-    ACC_ITAE_HEADING,
-    ACC_ENERGY,
-    ACC_PEAK,
-    ACC_LAST_UNSETTLED,
-    ACC_POSITION,
-    ACC_HEADING,
-    ACC_SAMPLES,
-    ACC_DIVERGED,
-) = range(11)
-N_ACCUMULATORS = 11
+# Running accumulators of the metrics, one row per member: sums, the last unsettled sample, the
+# latest errors (the trapezoid rule's previous sample, and the final errors at the end).
+ACC = index_table(
+    "Accumulator",
+    (
+        "iae_position",
+        "itae_position",
+        "iae_heading",
+        "itae_heading",
+        "energy",
+        "peak_torque",
+        "last_unsettled",
+        "position_error",
+        "heading_error",
+        "samples",
+        "diverged",
+    ),
+)
+N_ACCUMULATORS = len(ACC)
+Z_WINDOW = index_table("ZWindow", ("z1", "z2"))  # |z1|, |z2| at every sample
+
+Members = namedtuple(
+    "Members", ("controller", "gains", "plant", "nominal", "ref_kind", "ref", "torque_limit")
+)
+Members.__doc__ = """Per-member inputs: ``controller`` (int kind, shared), ``gains`` (B, MAX_GAINS),
+``plant`` and ``nominal`` (B, len(COEF)) coefficients, ``ref_kind`` (B,) int64, ``ref`` (B,
+N_REFERENCE_PARAMS), ``torque_limit`` (B,) [N m per wheel]."""
+
+MemberState = namedtuple("MemberState", ("state", "memory", "acc", "zbuf", "ext_tau", "k0", "k1"))
+MemberState.__doc__ = """Persistent per-member arrays: ``state`` (B, len(STATE)), ``memory`` (B,
+len(MEMORY)), ``acc`` (B, N_ACCUMULATORS), ``zbuf`` (B, n_steps + 1, len(Z_WINDOW)), ``ext_tau``
+(B, 2) wheel torques used by TORQUE [N m], ``k0``/``k1`` (B,) int64 sample windows."""
+
+Horizon = namedtuple("Horizon", ("n_steps", "dt"))
+Horizon.__doc__ = "What a batch shares: ``n_steps`` integration steps of ``dt`` seconds."
+
+RolloutOutput = namedtuple("RolloutOutput", ("metrics", "samples", "traj"))
+RolloutOutput.__doc__ = """Whole-horizon outputs: ``metrics`` (B, N_METRICS), ``samples`` (B,)
+int64 rows processed, ``traj`` (B, n_steps + 1, N_COLUMNS) to record rows or (0, 0, N_COLUMNS)
+to record none."""
 
 
 @jit
 def new_accumulators(batch):
     """Fresh (batch, N_ACCUMULATORS) accumulators: zero sums, no unsettled sample yet."""
     acc = np.zeros((batch, N_ACCUMULATORS))
-    acc[:, ACC_LAST_UNSETTLED] = -1.0
+    acc[:, ACC.last_unsettled] = -1.0
     return acc
 
 
 @jit
-def _control(
-    ctrl,
-    g,
-    nominal,
-    x,
-    y,
-    cos_th,
-    sin_th,
-    v,
-    omega,
-    t,
-    ref_kind,
-    ref,
-    cstate,
-    ext_r,
-    ext_l,
-    dt,
-    first,
-):
-    """Controller output at one sample; updates the PID memory in ``cstate``.
+def new_member_state(state0, n_steps):
+    """Fresh :class:`MemberState` of ``state0`` (B, len(STATE)) members: zero controller memory
+    and torques, empty windows."""
+    size = state0.shape[0]
+    return MemberState(
+        state0.copy(),
+        np.zeros((size, len(MEMORY))),
+        new_accumulators(size),
+        np.zeros((size, n_steps + 1, len(Z_WINDOW))),
+        np.zeros((size, 2)),
+        np.zeros(size, dtype=np.int64),
+        np.zeros(size, dtype=np.int64),
+    )
+
+
+@jit
+def _control(member, s, t, memory, ext_tau, dt, first):
+    """Controller output at one sample of the state tuple ``s`` = (x, y, cos theta, sin theta,
+    v, omega) for ``member`` = (controller kind, gains, nominal coefficients, reference kind,
+    reference parameters); updates the PID memory row ``memory``.
 
     Returns (tau_R, tau_L, e1, e2, e3, z1, z2, v_c, omega_c). For TORQUE the torques are the
-    external ones and z is measured against the reference velocities (v_r, omega_r).
+    external ones and z is measured against the reference velocities (v_r, omega_r); an unknown
+    controller kind gives NaN torques, which the caller reports as divergence.
     """
+    ctrl, g, nominal, ref_kind, ref = member
+    x, y, cos_th, sin_th, v, omega = s
     x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(ref_kind, ref, t)
     e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, cos_th, sin_th, c_r, s_r)
     e3 = angle_of(s3, c3)
     if ctrl == TORQUE:
-        return ext_r, ext_l, e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
+        return ext_tau[0], ext_tau[1], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
     v_c, w_c, v_c_dot, w_c_dot = velocity_command(
-        g[0], g[1], g[2], e1, e2, c3, s3, v, omega, v_r, w_r, v_r_dot, w_r_dot, nominal[COM_OFFSET]
+        g[KINEMATIC_GAIN.k1],
+        g[KINEMATIC_GAIN.k2],
+        g[KINEMATIC_GAIN.k3],
+        e1,
+        e2,
+        c3,
+        s3,
+        v,
+        omega,
+        v_r,
+        w_r,
+        v_r_dot,
+        w_r_dot,
+        nominal[COEF.com_offset],
     )
     z1 = v_c - v  # eq. (19)
     z2 = w_c - omega  # eq. (24)
     if ctrl == BACKSTEPPING:
-        tau_r, tau_l = backstepping_torques(g[3], g[4], z1, z2, v, omega, v_c_dot, w_c_dot, nominal)
-    else:
-        u1 = pid_output(g[3], g[4], g[5], z1, cstate[0], cstate[2], dt, first)
-        u2 = pid_output(g[6], g[7], g[8], z2, cstate[1], cstate[3], dt, first)
-        cstate[0] += z1 * dt
-        cstate[1] += z2 * dt
-        cstate[2] = z1
-        cstate[3] = z2
+        tau_r, tau_l = backstepping_torques(
+            g[BACKSTEPPING_GAIN.k4],
+            g[BACKSTEPPING_GAIN.k5],
+            z1,
+            z2,
+            v,
+            omega,
+            v_c_dot,
+            w_c_dot,
+            nominal,
+        )
+    elif ctrl == PID:
+        u1 = pid_output(
+            g[PID_GAIN.kp1],
+            g[PID_GAIN.ki1],
+            g[PID_GAIN.kd1],
+            z1,
+            memory[MEMORY.integral_z1],
+            memory[MEMORY.previous_z1],
+            dt,
+            first,
+        )
+        u2 = pid_output(
+            g[PID_GAIN.kp2],
+            g[PID_GAIN.ki2],
+            g[PID_GAIN.kd2],
+            z2,
+            memory[MEMORY.integral_z2],
+            memory[MEMORY.previous_z2],
+            dt,
+            first,
+        )
+        memory[MEMORY.integral_z1] += z1 * dt
+        memory[MEMORY.integral_z2] += z2 * dt
+        memory[MEMORY.previous_z1] = z1
+        memory[MEMORY.previous_z2] = z2
         tau_r, tau_l = wheel_torques(u1, u2)
+    else:
+        tau_r, tau_l = math.nan, math.nan
     return tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c
 
 
 @jit
-def _rk4(x, y, th, v, w, cos_th, sin_th, tau_r, tau_l, coef, dt):
-    """One classical Runge-Kutta step of the plant under held torques; the first stage reuses
-    the sample's cos(theta), sin(theta)."""
+def _rk4(s, cos_th, sin_th, tau_r, tau_l, coef, dt):
+    """One classical Runge-Kutta step of the plant state tuple ``s`` = (x, y, theta, v, omega)
+    under held torques; the first stage reuses the sample's cos(theta), sin(theta)."""
+    x, y, th, v, w = s
     h = 0.5 * dt
-    a1, b1, c1 = posture_rate(cos_th, sin_th, v, w, coef[COM_OFFSET])
+    a1, b1, c1 = posture_rate(cos_th, sin_th, v, w, coef[COEF.com_offset])
     d1, f1 = velocity_rate(v, w, tau_r, tau_l, coef)
     a2, b2, c2, d2, f2 = state_rate(
         x + h * a1, y + h * b1, th + h * c1, v + h * d1, w + h * f1, tau_r, tau_l, coef
@@ -166,19 +262,20 @@ def _rk4(x, y, th, v, w, cos_th, sin_th, tau_r, tau_l, coef, dt):
     a4, b4, c4, d4, f4 = state_rate(
         x + dt * a3, y + dt * b3, th + dt * c3, v + dt * d3, w + dt * f3, tau_r, tau_l, coef
     )
-    s = dt / 6.0
+    q = dt / 6.0
     return (
-        x + s * (a1 + 2.0 * (a2 + a3) + a4),
-        y + s * (b1 + 2.0 * (b2 + b3) + b4),
-        th + s * (c1 + 2.0 * (c2 + c3) + c4),
-        v + s * (d1 + 2.0 * (d2 + d3) + d4),
-        w + s * (f1 + 2.0 * (f2 + f3) + f4),
+        x + q * (a1 + 2.0 * (a2 + a3) + a4),
+        y + q * (b1 + 2.0 * (b2 + b3) + b4),
+        th + q * (c1 + 2.0 * (c2 + c3) + c4),
+        v + q * (d1 + 2.0 * (d2 + d3) + d4),
+        w + q * (f1 + 2.0 * (f2 + f3) + f4),
     )
 
 
 @jit
-def _within_bounds(x, y, th, v, w):
+def _within_bounds(s):
     # written so that NaN fails every comparison
+    x, y, th, v, w = s
     return (
         abs(x) <= MAX_DISTANCE
         and abs(y) <= MAX_DISTANCE
@@ -189,374 +286,199 @@ def _within_bounds(x, y, th, v, w):
 
 
 @jit
-def record_sample(acc, zbuf, k, t, e1, e2, e3, z1, z2, tau_r, tau_l, dt, n_steps):
-    """Fold sample k into the running metrics (the one definition of every integral metric).
+def record_sample(acc, zrow, k, t, sample, horizon):
+    """Fold sample k at time t [s] into the running metrics (the one definition of every integral
+    metric); ``sample`` = (e1, e2, e3, z1, z2, tau_R, tau_L), ``zrow`` the member's |z| window.
 
     Integrals of errors use the trapezoid rule over samples; energy and peak torque cover the
-    held torques of the intervals [t_k, t_k + dt) inside the horizon (k < n_steps); |z1|, |z2| go to ``zbuf`` for the 2% settling
-    time, whose threshold is known only at the end.
+    held torques of the intervals [t_k, t_k + dt) inside the horizon (k < n_steps); |z1|, |z2| go
+    to ``zrow`` for the 2% settling time, whose threshold is known only at the end.
     """
+    e1, e2, e3, z1, z2, tau_r, tau_l = sample
+    dt = horizon.dt
     ep = math.sqrt(e1 * e1 + e2 * e2)
     eh = abs(e3)
     if k > 0:
         t_prev = t - dt
-        ep_prev = acc[ACC_POSITION]
-        eh_prev = acc[ACC_HEADING]
-        acc[ACC_IAE] += 0.5 * dt * (ep_prev + ep)
-        acc[ACC_ITAE] += 0.5 * dt * (t_prev * ep_prev + t * ep)
-        acc[ACC_IAE_HEADING] += 0.5 * dt * (eh_prev + eh)
-        acc[ACC_ITAE_HEADING] += 0.5 * dt * (t_prev * eh_prev + t * eh)
-    if k < n_steps:  # the last sample's torque is never applied inside the horizon
-        acc[ACC_ENERGY] += dt * (tau_r * tau_r + tau_l * tau_l)
+        ep_prev = acc[ACC.position_error]
+        eh_prev = acc[ACC.heading_error]
+        acc[ACC.iae_position] += 0.5 * dt * (ep_prev + ep)
+        acc[ACC.itae_position] += 0.5 * dt * (t_prev * ep_prev + t * ep)
+        acc[ACC.iae_heading] += 0.5 * dt * (eh_prev + eh)
+        acc[ACC.itae_heading] += 0.5 * dt * (t_prev * eh_prev + t * eh)
+    if k < horizon.n_steps:  # the last sample's torque is never applied inside the horizon
+        acc[ACC.energy] += dt * (tau_r * tau_r + tau_l * tau_l)
         peak = max(abs(tau_r), abs(tau_l))
-        if peak > acc[ACC_PEAK]:
-            acc[ACC_PEAK] = peak
+        if peak > acc[ACC.peak_torque]:
+            acc[ACC.peak_torque] = peak
     if ep > TRACKING_TOLERANCE_POSITION or eh > TRACKING_TOLERANCE_HEADING:
-        acc[ACC_LAST_UNSETTLED] = k
-    acc[ACC_POSITION] = ep
-    acc[ACC_HEADING] = eh
-    acc[ACC_SAMPLES] = k + 1
-    zbuf[k, 0] = abs(z1)
-    zbuf[k, 1] = abs(z2)
+        acc[ACC.last_unsettled] = k
+    acc[ACC.position_error] = ep
+    acc[ACC.heading_error] = eh
+    acc[ACC.samples] = k + 1
+    zrow[k, Z_WINDOW.z1] = abs(z1)
+    zrow[k, Z_WINDOW.z2] = abs(z2)
 
 
 @jit
-def finalize_metrics(acc, zbuf, dt, n_steps, out):
-    """Write the METRIC_NAMES values of one member into ``out``."""
-    duration = n_steps * dt
-    n = int(acc[ACC_SAMPLES])
-    diverged = acc[ACC_DIVERGED] != 0.0
+def finalize_metrics(acc, zrow, horizon, out):
+    """Write the METRIC_NAMES values of one member (accumulators ``acc``, |z| window ``zrow``)
+    into ``out``."""
+    dt = horizon.dt
+    duration = horizon.n_steps * dt
+    n = int(acc[ACC.samples])
+    diverged = acc[ACC.diverged] != 0.0
     if diverged:
         st_velocity = duration
         st_tracking = duration
     else:
-        st_tracking = min((acc[ACC_LAST_UNSETTLED] + 1.0) * dt, duration)
+        st_tracking = min((acc[ACC.last_unsettled] + 1.0) * dt, duration)
         m1 = 0.0
         m2 = 0.0
         for k in range(n):
-            m1 = max(m1, zbuf[k, 0])
-            m2 = max(m2, zbuf[k, 1])
+            m1 = max(m1, zrow[k, Z_WINDOW.z1])
+            m2 = max(m2, zrow[k, Z_WINDOW.z2])
         tol1 = VELOCITY_SETTLING_FRACTION * m1
         tol2 = VELOCITY_SETTLING_FRACTION * m2
         last = -1
         for k in range(n - 1, -1, -1):
-            if zbuf[k, 0] > tol1 or zbuf[k, 1] > tol2:
+            if zrow[k, Z_WINDOW.z1] > tol1 or zrow[k, Z_WINDOW.z2] > tol2:
                 last = k
                 break
         st_velocity = min((last + 1.0) * dt, duration)
-    out[0] = st_velocity
-    out[1] = st_tracking
-    out[2] = acc[ACC_PEAK]
-    out[3] = acc[ACC_ITAE]
-    out[4] = acc[ACC_IAE]
-    out[5] = acc[ACC_ITAE_HEADING]
-    out[6] = acc[ACC_IAE_HEADING]
-    out[7] = acc[ACC_ENERGY]
-    out[8] = acc[ACC_POSITION]
-    out[9] = acc[ACC_HEADING]
-    out[10] = 1.0 if diverged else 0.0
+    out[METRIC.settling_time_velocity] = st_velocity
+    out[METRIC.settling_time_tracking] = st_tracking
+    out[METRIC.peak_torque] = acc[ACC.peak_torque]
+    out[METRIC.itae_position] = acc[ACC.itae_position]
+    out[METRIC.iae_position] = acc[ACC.iae_position]
+    out[METRIC.itae_heading] = acc[ACC.itae_heading]
+    out[METRIC.iae_heading] = acc[ACC.iae_heading]
+    out[METRIC.energy] = acc[ACC.energy]
+    out[METRIC.final_position_error] = acc[ACC.position_error]
+    out[METRIC.final_heading_error] = acc[ACC.heading_error]
+    out[METRIC.diverged] = 1.0 if diverged else 0.0
 
 
 @jit
-def advance(
-    ctrl,
-    g,
-    plant,
-    nominal,
-    ref_kind,
-    ref,
-    torque_limit,
-    ext_r,
-    ext_l,
-    state,
-    cstate,
-    acc,
-    zbuf,
-    traj,
-    k0,
-    k1,
-    n_steps,
-    dt,
-):
-    """Process samples k0..k1-1 of one member, integrating after each sample with k < n_steps.
+def load_state(row):
+    """The state tuple (x, y, theta, v, omega) of a state row."""
+    return row[STATE.x], row[STATE.y], row[STATE.theta], row[STATE.v], row[STATE.omega]
 
-    ``state`` (5,), ``cstate`` (N_CONTROLLER_STATE,) and ``acc`` (N_ACCUMULATORS,) are updated in
-    place; ``zbuf`` is (n_steps + 1, 2); ``traj`` is (n_steps + 1, N_COLUMNS) to record rows, or
-    has zero rows to record none. A diverged member is left untouched.
+
+@jit
+def _store_state(row, s):
+    row[STATE.x], row[STATE.y], row[STATE.theta], row[STATE.v], row[STATE.omega] = s
+
+
+@jit
+def _record_row(row, t, s, sample, command):
+    """One trajectory row in TRAJECTORY_COLUMNS order."""
+    e1, e2, e3, z1, z2, tau_r, tau_l = sample
+    row[COLUMN.t] = t
+    row[COLUMN.x] = s[STATE.x]
+    row[COLUMN.y] = s[STATE.y]
+    row[COLUMN.theta] = s[STATE.theta]
+    row[COLUMN.v] = s[STATE.v]
+    row[COLUMN.omega] = s[STATE.omega]
+    row[COLUMN.tau_r] = tau_r
+    row[COLUMN.tau_l] = tau_l
+    row[COLUMN.e1] = e1
+    row[COLUMN.e2] = e2
+    row[COLUMN.e3] = e3
+    row[COLUMN.z1] = z1
+    row[COLUMN.z2] = z2
+    row[COLUMN.v_c] = command[0]
+    row[COLUMN.omega_c] = command[1]
+
+
+@jit
+def advance_member(m, i, ms, j, horizon, traj):
+    """Process samples ms.k0[j]..ms.k1[j]-1 of member ``i`` of ``m`` (its state in row ``j`` of
+    ``ms``), integrating after each sample with k < n_steps.
+
+    ``traj`` is (n_steps + 1, N_COLUMNS) to record rows, or has zero rows to record none. The
+    state row is updated in place; a diverged member is left untouched.
     """
-    if acc[ACC_DIVERGED] != 0.0:
+    acc = ms.acc[j]
+    if acc[ACC.diverged] != 0.0:
         return
-    x, y, th, v, w = state[0], state[1], state[2], state[3], state[4]
+    memory = ms.memory[j]
+    ext_tau = ms.ext_tau[j]
+    zrow = ms.zbuf[j]
+    state = ms.state[j]
+    member = (m.controller, m.gains[i], m.nominal[i], m.ref_kind[i], m.ref[i])
+    limit = m.torque_limit[i]
+    plant = m.plant[i]
+    dt = horizon.dt
+    n_steps = horizon.n_steps
+    x, y, th, v, w = load_state(state)
     record = traj.shape[0] > 0
-    for k in range(k0, k1):
+    for k in range(ms.k0[j], ms.k1[j]):
         t = k * dt
         cos_th = math.cos(th)
         sin_th = math.sin(th)
         tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = _control(
-            ctrl,
-            g,
-            nominal,
-            x,
-            y,
-            cos_th,
-            sin_th,
-            v,
-            w,
-            t,
-            ref_kind,
-            ref,
-            cstate,
-            ext_r,
-            ext_l,
-            dt,
-            k == 0,
+            member, (x, y, cos_th, sin_th, v, w), t, memory, ext_tau, dt, k == 0
         )
-        tau_r = min(max(tau_r, -torque_limit), torque_limit)
-        tau_l = min(max(tau_l, -torque_limit), torque_limit)
+        tau_r = min(max(tau_r, -limit), limit)
+        tau_l = min(max(tau_l, -limit), limit)
         if not (abs(tau_r) < math.inf and abs(tau_l) < math.inf):
-            acc[ACC_DIVERGED] = 1.0
+            acc[ACC.diverged] = 1.0
             break
-        record_sample(acc, zbuf, k, t, e1, e2, e3, z1, z2, tau_r, tau_l, dt, n_steps)
+        sample = (e1, e2, e3, z1, z2, tau_r, tau_l)
+        record_sample(acc, zrow, k, t, sample, horizon)
         if record:
-            row = traj[k]
-            row[0] = t
-            row[1] = x
-            row[2] = y
-            row[3] = th
-            row[4] = v
-            row[5] = w
-            row[6] = tau_r
-            row[7] = tau_l
-            row[8] = e1
-            row[9] = e2
-            row[10] = e3
-            row[11] = z1
-            row[12] = z2
-            row[13] = v_c
-            row[14] = w_c
+            _record_row(traj[k], t, (x, y, th, v, w), sample, (v_c, w_c))
         if k < n_steps:
-            nx, ny, nth, nv, nw = _rk4(x, y, th, v, w, cos_th, sin_th, tau_r, tau_l, plant, dt)
-            if not _within_bounds(nx, ny, nth, nv, nw):
-                acc[ACC_DIVERGED] = 1.0
+            nxt = _rk4((x, y, th, v, w), cos_th, sin_th, tau_r, tau_l, plant, dt)
+            if not _within_bounds(nxt):
+                acc[ACC.diverged] = 1.0
                 break
-            x, y, th, v, w = nx, ny, nth, nv, nw
-    state[0] = x
-    state[1] = y
-    state[2] = th
-    state[3] = v
-    state[4] = w
+            x, y, th, v, w = nxt
+    _store_state(state, (x, y, th, v, w))
 
 
-@jit
-def simulate_member(
-    ctrl, g, plant, nominal, ref_kind, ref, torque_limit, state0, n_steps, dt, traj, metrics
-):
-    """Whole horizon of one member with its trajectory kept; returns the number of rows written."""
-    state = state0.copy()
-    cstate = np.zeros(N_CONTROLLER_STATE)
-    acc = new_accumulators(1)[0]
-    zbuf = np.empty((n_steps + 1, 2))
-    advance(
-        ctrl,
-        g,
-        plant,
-        nominal,
-        ref_kind,
-        ref,
-        torque_limit,
-        0.0,
-        0.0,
-        state,
-        cstate,
-        acc,
-        zbuf,
-        traj,
-        0,
-        n_steps + 1,
-        n_steps,
-        dt,
-    )
-    finalize_metrics(acc, zbuf, dt, n_steps, metrics)
-    return int(acc[ACC_SAMPLES])
-
-
-@parallel_jit
-def rollout_batch(
-    ctrl, gains, plant, nominal, ref_kind, ref, torque_limit, state0, n_steps, dt, metrics
-):
-    """Metrics-only whole horizons of a batch (the tuner's path), threaded over members."""
+def _advance_all(m, ms, horizon):
+    """Advance every member i from sample ms.k0[i] to ms.k1[i] (the envs' path)."""
     no_traj = np.empty((0, N_COLUMNS))
-    for i in prange(gains.shape[0]):
-        state = state0[i].copy()
-        cstate = np.zeros(N_CONTROLLER_STATE)
-        acc = new_accumulators(1)[0]
-        zbuf = np.empty((n_steps + 1, 2))
-        advance(
-            ctrl,
-            gains[i],
-            plant[i],
-            nominal[i],
-            ref_kind[i],
-            ref[i],
-            torque_limit[i],
-            0.0,
-            0.0,
-            state,
-            cstate,
-            acc,
-            zbuf,
-            no_traj,
-            0,
-            n_steps + 1,
-            n_steps,
-            dt,
-        )
-        finalize_metrics(acc, zbuf, dt, n_steps, metrics[i])
+    for i in prange(ms.state.shape[0]):
+        advance_member(m, i, ms, i, horizon, no_traj)
 
 
-@jit
-def _advance_member(
-    ctrl,
-    gains,
-    plant,
-    nominal,
-    ref_kind,
-    ref,
-    torque_limit,
-    ext_tau,
-    state,
-    cstate,
-    acc,
-    zbuf,
-    k0,
-    k1,
-    n_steps,
-    dt,
-    i,
-    no_traj,
-):
-    advance(
-        ctrl,
-        gains[i],
-        plant[i],
-        nominal[i],
-        ref_kind[i],
-        ref[i],
-        torque_limit[i],
-        ext_tau[i, 0],
-        ext_tau[i, 1],
-        state[i],
-        cstate[i],
-        acc[i],
-        zbuf[i],
-        no_traj,
-        k0[i],
-        k1[i],
-        n_steps,
-        dt,
-    )
-
-
-@parallel_jit
-def advance_batch(
-    ctrl,
-    gains,
-    plant,
-    nominal,
-    ref_kind,
-    ref,
-    torque_limit,
-    ext_tau,
-    state,
-    cstate,
-    acc,
-    zbuf,
-    k0,
-    k1,
-    n_steps,
-    dt,
-):
-    """Advance every member from sample k0[i] to k1[i] (the envs' path), threaded over members.
-
-    Persistent per-member arrays: ``state`` (B, 5), ``cstate`` (B, N_CONTROLLER_STATE), ``acc``
-    (B, N_ACCUMULATORS), ``zbuf`` (B, n_steps + 1, 2); ``ext_tau`` (B, 2) is used by TORQUE.
-    """
+def _rollout_all(m, state0, horizon, out):
+    """Whole horizons of every member from ``state0`` into the :class:`RolloutOutput` ``out``
+    (the tuner's and simulate's path); each member's scratch state is its own."""
+    record = out.traj.shape[0] > 0
     no_traj = np.empty((0, N_COLUMNS))
-    for i in prange(gains.shape[0]):
-        _advance_member(
-            ctrl,
-            gains,
-            plant,
-            nominal,
-            ref_kind,
-            ref,
-            torque_limit,
-            ext_tau,
-            state,
-            cstate,
-            acc,
-            zbuf,
-            k0,
-            k1,
-            n_steps,
-            dt,
-            i,
-            no_traj,
-        )
+    for i in prange(state0.shape[0]):
+        ms = new_member_state(state0[i : i + 1], horizon.n_steps)
+        ms.k1[0] = horizon.n_steps + 1
+        advance_member(m, i, ms, 0, horizon, out.traj[i] if record else no_traj)
+        finalize_metrics(ms.acc[0], ms.zbuf[0], horizon, out.metrics[i])
+        out.samples[i] = int(ms.acc[0, ACC.samples])
+
+
+advance_batch, advance_batch_serial = twin_builds(_advance_all)
+rollout_batch, rollout_batch_serial = twin_builds(_rollout_all)
 
 
 @jit
-def advance_batch_serial(
-    ctrl,
-    gains,
-    plant,
-    nominal,
-    ref_kind,
-    ref,
-    torque_limit,
-    ext_tau,
-    state,
-    cstate,
-    acc,
-    zbuf,
-    k0,
-    k1,
-    n_steps,
-    dt,
-):
-    """:func:`advance_batch` on one thread, for a handful of members (no thread start-up)."""
-    no_traj = np.empty((0, N_COLUMNS))
-    for i in range(gains.shape[0]):
-        _advance_member(
-            ctrl,
-            gains,
-            plant,
-            nominal,
-            ref_kind,
-            ref,
-            torque_limit,
-            ext_tau,
-            state,
-            cstate,
-            acc,
-            zbuf,
-            k0,
-            k1,
-            n_steps,
-            dt,
-            i,
-            no_traj,
-        )
-
-
-@jit
-def metrics_from_rows(rows, n_steps, dt, diverged, out):
+def metrics_from_rows(rows, horizon, diverged, out):
     """The metrics of a recorded trajectory (rows in TRAJECTORY_COLUMNS order), through the same
     accumulators as the kernel."""
     acc = new_accumulators(1)[0]
-    zbuf = np.empty((max(rows.shape[0], 1), 2))
+    zrow = np.empty((max(rows.shape[0], 1), len(Z_WINDOW)))
     for k in range(rows.shape[0]):
         r = rows[k]
-        record_sample(acc, zbuf, k, r[0], r[8], r[9], r[10], r[11], r[12], r[6], r[7], dt, n_steps)
-    acc[ACC_DIVERGED] = 1.0 if diverged else 0.0
-    finalize_metrics(acc, zbuf, dt, n_steps, out)
+        sample = (
+            r[COLUMN.e1],
+            r[COLUMN.e2],
+            r[COLUMN.e3],
+            r[COLUMN.z1],
+            r[COLUMN.z2],
+            r[COLUMN.tau_r],
+            r[COLUMN.tau_l],
+        )
+        record_sample(acc, zrow, k, r[COLUMN.t], sample, horizon)
+    acc[ACC.diverged] = 1.0 if diverged else 0.0
+    finalize_metrics(acc, zrow, horizon, out)

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .kernel import METRIC_NAMES, N_METRICS, metrics_from_rows
+from .kernel import METRIC_NAMES, N_METRICS, Horizon, metrics_from_rows
 
 if TYPE_CHECKING:
     from .simulation import Trajectory
@@ -48,8 +48,7 @@ def compute_metrics(trajectory: Trajectory) -> dict:
     out = np.empty(N_METRICS)
     metrics_from_rows(
         np.ascontiguousarray(trajectory.data),
-        trajectory.n_steps,
-        trajectory.dt,
+        Horizon(trajectory.n_steps, trajectory.dt),
         trajectory.diverged,
         out,
     )

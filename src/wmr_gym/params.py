@@ -12,10 +12,23 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-# Layout of the coefficient vector the compiled kernel reads (one row per robot).
-MASS, INERTIA, WHEEL_RADIUS, TRACK_WIDTH, COM_OFFSET = 0, 1, 2, 3, 4
-MASS_RADIUS, YAW_INERTIA_AXLE, CORIOLIS, OMEGA_GAIN, V_GAIN = 5, 6, 7, 8, 9
-N_COEFFICIENTS = 10
+from .layouts import index_table
+
+# The coefficient vector the compiled kernel reads (one row per robot): the raw parameters, then
+# the derived combinations of eq. (9), each a property of RobotParams of the same name.
+COEFFICIENT_NAMES = (
+    "mass",
+    "inertia",
+    "wheel_radius",
+    "track_width",
+    "com_offset",
+    "mass_radius",
+    "yaw_inertia_axle",
+    "coriolis",
+    "omega_gain",
+    "v_gain",
+)
+COEF = index_table("Coefficient", COEFFICIENT_NAMES)
 
 
 @dataclass(frozen=True)
@@ -51,6 +64,11 @@ class RobotParams:
         return cls()
 
     @property
+    def mass_radius(self) -> float:
+        """m r [kg m], the linear loop's input scale of eq. (23)."""
+        return self.mass * self.wheel_radius
+
+    @property
     def yaw_inertia_axle(self) -> float:
         """m a^2 + I, the yaw inertia about the wheel axle's midpoint [kg m^2] (eq. 9)."""
         return self.mass * self.com_offset**2 + self.inertia
@@ -72,15 +90,4 @@ class RobotParams:
 
     def coefficients(self) -> np.ndarray:
         """The float64 vector the compiled kernel reads: raw parameters, then derived ones."""
-        c = np.empty(N_COEFFICIENTS)
-        c[MASS] = self.mass
-        c[INERTIA] = self.inertia
-        c[WHEEL_RADIUS] = self.wheel_radius
-        c[TRACK_WIDTH] = self.track_width
-        c[COM_OFFSET] = self.com_offset
-        c[MASS_RADIUS] = self.mass * self.wheel_radius
-        c[YAW_INERTIA_AXLE] = self.yaw_inertia_axle
-        c[CORIOLIS] = self.coriolis
-        c[OMEGA_GAIN] = self.omega_gain
-        c[V_GAIN] = self.v_gain
-        return c
+        return np.array([float(getattr(self, name)) for name in COEFFICIENT_NAMES])

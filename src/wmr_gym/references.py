@@ -16,14 +16,23 @@ import numpy as np
 
 from ._jit import jit
 from .angles import angle_of
+from .validation import positive
 
 LINE, CIRCLE, FIGURE_EIGHT, SINUSOID = 0, 1, 2, 3
+REFERENCE_KINDS = {
+    "line": LINE,
+    "circle": CIRCLE,
+    "figure-eight": FIGURE_EIGHT,
+    "sinusoid": SINUSOID,
+}
 N_REFERENCE_PARAMS = 8
 
 
 @jit
 def _curve(kind, p, t):
-    """p_r(t) and its first three derivatives: (x, y, x', y', x'', y'', x''', y''')."""
+    """p_r(t) and its first three derivatives: (x, y, x', y', x'', y'', x''', y''');
+    NaN for an unknown kind, which the kernel reports as divergence (Python callers are stopped
+    earlier by :func:`reference_kind`)."""
     if kind == LINE:  # p = (x0, y0, velocity x, velocity y)
         return p[0] + p[2] * t, p[1] + p[3] * t, p[2], p[3], 0.0, 0.0, 0.0, 0.0
     if kind == CIRCLE:  # p = (cx, cy, radius, angular rate, phase at t = 0)
@@ -57,19 +66,21 @@ def _curve(kind, p, t):
             -ax * w**3 * c1,
             -8.0 * ay * w**3 * c2,
         )
-    # SINUSOID: p = (x0, y0, forward speed, amplitude, angular rate), advancing along +x
-    vx, A, w = p[2], p[3], p[4]
-    s1, c1 = math.sin(w * t), math.cos(w * t)
-    return (
-        p[0] + vx * t,
-        p[1] + A * s1,
-        vx,
-        A * w * c1,
-        0.0,
-        -A * w * w * s1,
-        0.0,
-        -A * w**3 * c1,
-    )
+    if kind == SINUSOID:  # p = (x0, y0, forward speed, amplitude, angular rate), along +x
+        vx, A, w = p[2], p[3], p[4]
+        s1, c1 = math.sin(w * t), math.cos(w * t)
+        return (
+            p[0] + vx * t,
+            p[1] + A * s1,
+            vx,
+            A * w * c1,
+            0.0,
+            -A * w * w * s1,
+            0.0,
+            -A * w**3 * c1,
+        )
+    nan = math.nan
+    return nan, nan, nan, nan, nan, nan, nan, nan
 
 
 @jit
@@ -104,9 +115,22 @@ def _reference_table(kind, p, t):
     return out
 
 
+def reference_kind(reference: object) -> int:
+    """The kernel kind of ``reference``; ValueError unless it is a Reference of a known kind."""
+    kind = getattr(reference, "kind", None)
+    if not isinstance(reference, Reference) or kind not in REFERENCE_KINDS.values():
+        allowed = ", ".join(f"{k} ({name})" for name, k in REFERENCE_KINDS.items())
+        raise ValueError(
+            f"unknown reference kind {kind!r} of {type(reference).__name__}; a reference must be "
+            f"a Reference subclass whose kind is one of {allowed}"
+        )
+    return kind
+
+
 @dataclass(frozen=True)
 class Reference:
-    """Base of the analytic references: a kernel kind and a parameter vector."""
+    """Base of the analytic references: a kernel kind (one of ``REFERENCE_KINDS``) and a
+    parameter vector. A subclass sets ``kind`` and implements ``params``."""
 
     kind = -1
 
@@ -122,14 +146,13 @@ class Reference:
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """Reference at time(s) t [s]: rows of (x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot)."""
         ts = np.atleast_1d(np.asarray(t, dtype=float))
-        table = _reference_table(self.kind, self.to_array(), ts)
+        table = _reference_table(reference_kind(self), self.to_array(), ts)
         return table[0] if np.ndim(t) == 0 else table
 
 
 def _require_positive(**values: float) -> None:
     for name, value in values.items():
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        positive(name, value)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,9 @@ from .references import (
     LineReference,
     Reference,
     SinusoidReference,
+    reference_kind,
 )
+from .validation import finite_vector, positive
 
 
 @dataclass(frozen=True)
@@ -41,17 +43,12 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(
-                f"duration must be a finite number of seconds > 0, got {self.duration!r}"
-            )
-        for name, size, what in (
-            ("initial_posture", 3, "(x, y, theta)"),
-            ("initial_velocity", 2, "(v, omega)"),
-        ):
-            value = getattr(self, name)
-            if len(value) != size or not all(math.isfinite(v) for v in value):
-                raise ValueError(f"{name} must be {size} finite numbers {what}, got {value!r}")
+        positive("duration", self.duration, "s")
+        reference_kind(self.reference)
+        finite_vector("initial_posture", self.initial_posture, 3, "numbers (x, y, theta)")
+        finite_vector("initial_velocity", self.initial_velocity, 2, "numbers (v, omega)")
+        if not isinstance(self.plant, RobotParams):
+            raise ValueError(f"plant must be a RobotParams, got {self.plant!r}")
 
     def initial_state(self) -> np.ndarray:
         """(x, y, theta, v, omega) at t = 0."""

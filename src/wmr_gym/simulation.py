@@ -15,41 +15,29 @@ from .atomic import write_atomic_text
 from .controllers import Gains, gains_class
 from .metrics import compute_metrics, metrics_to_dict
 from .params import RobotParams
+from .references import reference_kind
 from .scenarios import Scenario, get_scenario
+from .validation import one_of, positive, whole_steps
 
 
 def validate_dt(dt: float) -> float:
-    if (
-        isinstance(dt, bool)
-        or not isinstance(dt, (int, float))
-        or not (math.isfinite(dt) and dt > 0)
-    ):
-        raise ValueError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-    return float(dt)
+    """The integration and control period [s]: a finite number > 0."""
+    return positive("dt", dt, "s")
 
 
 def validate_torque_limit(torque_limit: float | None) -> float:
     """The kernel's per-wheel limit [N m]: inf for None, else a finite number > 0."""
-    if torque_limit is None:
-        return math.inf
-    if isinstance(torque_limit, bool) or not isinstance(torque_limit, (int, float)):
-        raise ValueError(f"torque_limit must be a number of N m > 0 or None, got {torque_limit!r}")
-    if not (math.isfinite(torque_limit) and torque_limit > 0):
-        raise ValueError(f"torque_limit must be finite and > 0 N m, got {torque_limit!r}")
-    return float(torque_limit)
+    return math.inf if torque_limit is None else positive("torque_limit", torque_limit, "N m")
 
 
 def horizon_steps(duration: float, dt: float) -> int:
     """Number of integration steps N = duration / dt, which must be a whole number."""
-    n = round(duration / dt)
-    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
-        raise ValueError(f"duration {duration!r} s is not a whole number of steps of dt = {dt!r} s")
-    return int(n)
+    return whole_steps("duration", duration, dt)
 
 
 def controller_kind(controller: str) -> int:
-    gains_class(controller)  # raises with the allowed names
-    return kernel.CONTROLLER_KINDS[controller]
+    """The kernel's kind of a controller name (``"torque"`` for external wheel torques)."""
+    return kernel.CONTROLLER_KINDS[one_of("controller", controller, tuple(kernel.CONTROLLER_KINDS))]
 
 
 def resolve_gains(controller: str, gains: Any) -> Gains:
@@ -83,36 +71,24 @@ def pad_gains(gains: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Batch:
-    """Per-member kernel inputs for a list of (gains, scenario) pairs sharing dt and horizon."""
+    """Kernel inputs for a list of (gains, scenario) pairs sharing dt and horizon: the members'
+    record, their initial states (B, 5) and the shared horizon."""
 
-    controller: int
-    gains: np.ndarray
-    plant: np.ndarray
-    nominal: np.ndarray
-    ref_kind: np.ndarray
-    ref: np.ndarray
-    torque_limit: np.ndarray
+    members: kernel.Members
     state0: np.ndarray
-    n_steps: int
-    dt: float
+    horizon: kernel.Horizon
 
     @property
     def size(self) -> int:
-        return self.gains.shape[0]
+        return self.state0.shape[0]
 
     @property
-    def inputs(self) -> tuple:
-        """The leading arguments of every batch call of the kernel, in its order: controller,
-        gains, plant, nominal, ref_kind, ref, torque_limit."""
-        return (
-            self.controller,
-            self.gains,
-            self.plant,
-            self.nominal,
-            self.ref_kind,
-            self.ref,
-            self.torque_limit,
-        )
+    def n_steps(self) -> int:
+        return self.horizon.n_steps
+
+    @property
+    def dt(self) -> float:
+        return self.horizon.dt
 
 
 def build_batch(
@@ -126,11 +102,7 @@ def build_batch(
 ) -> Batch:
     """Kernel inputs for member i = (gains[i], scenarios[i]); ``nominal`` is the controller's
     model of the robot (default: each scenario's plant)."""
-    ctrl = (
-        kernel.CONTROLLER_KINDS[controller]
-        if controller == "torque"
-        else controller_kind(controller)
-    )
+    ctrl = controller_kind(controller)
     dt = validate_dt(dt)
     limit = validate_torque_limit(torque_limit)
     durations = {s.duration for s in scenarios}
@@ -142,17 +114,19 @@ def build_batch(
         raise ValueError(f"{g.shape[0]} gain rows for {len(scenarios)} scenarios")
     plant = np.array([s.plant.coefficients() for s in scenarios])
     nom = plant.copy() if nominal is None else np.tile(nominal.coefficients(), (len(scenarios), 1))
-    return Batch(
+    members = kernel.Members(
         controller=ctrl,
         gains=g,
         plant=plant,
         nominal=nom,
-        ref_kind=np.array([s.reference.kind for s in scenarios], dtype=np.int64),
+        ref_kind=np.array([reference_kind(s.reference) for s in scenarios], dtype=np.int64),
         ref=np.array([s.reference.to_array() for s in scenarios]),
         torque_limit=np.full(len(scenarios), limit),
+    )
+    return Batch(
+        members=members,
         state0=np.array([s.initial_state() for s in scenarios]),
-        n_steps=n_steps,
-        dt=dt,
+        horizon=kernel.Horizon(n_steps, dt),
     )
 
 
@@ -227,44 +201,31 @@ def simulate(
         dt=dt,
         nominal=nominal,
     )
-    traj = np.empty((b.n_steps + 1, kernel.N_COLUMNS))
-    metrics = np.empty(kernel.N_METRICS)
-    rows = kernel.simulate_member(
-        b.controller,
-        b.gains[0],
-        b.plant[0],
-        b.nominal[0],
-        b.ref_kind[0],
-        b.ref[0],
-        b.torque_limit[0],
-        b.state0[0],
-        b.n_steps,
-        b.dt,
-        traj,
-        metrics,
-    )
+    out = run_batch(b, trajectories=True)
     return Trajectory(
         scenario=sc.name,
         controller=controller,
         gains=record.to_dict(),
         dt=b.dt,
         n_steps=b.n_steps,
-        diverged=bool(metrics[-1]),
-        data=traj[:rows],
+        diverged=bool(out.metrics[0, kernel.METRIC.diverged]),
+        data=out.traj[0, : out.samples[0]],
         torque_limit=torque_limit,
     )
 
 
-def run_batch(batch: Batch) -> np.ndarray:
-    """(B, N_METRICS) metrics of every member over the whole horizon."""
-    out = np.empty((batch.size, kernel.N_METRICS))
-    kernel.rollout_batch(
-        *batch.inputs,
-        batch.state0,
-        batch.n_steps,
-        batch.dt,
-        out,
+def run_batch(batch: Batch, *, trajectories: bool = False) -> kernel.RolloutOutput:
+    """Every member of ``batch`` over the whole horizon: metrics (B, N_METRICS), rows processed
+    and, if ``trajectories``, the rows (B, n_steps + 1, N_COLUMNS). A single member runs on one
+    thread (no thread start-up), a batch threaded over members."""
+    rows = batch.n_steps + 1 if trajectories else 0
+    out = kernel.RolloutOutput(
+        metrics=np.empty((batch.size, kernel.N_METRICS)),
+        samples=np.zeros(batch.size, dtype=np.int64),
+        traj=np.empty((batch.size if trajectories else 0, rows, kernel.N_COLUMNS)),
     )
+    run = kernel.rollout_batch_serial if batch.size == 1 else kernel.rollout_batch
+    run(batch.members, batch.state0, batch.horizon, out)
     return out
 
 
@@ -331,7 +292,7 @@ def rollout_many(
             dt=dt,
             nominal=nominal,
         )
-        out[:, cols, :] = run_batch(b).reshape(P, len(cols), kernel.N_METRICS)
+        out[:, cols, :] = run_batch(b).metrics.reshape(P, len(cols), kernel.N_METRICS)
     metrics = metrics_to_dict(out)
     if _squeeze:
         metrics = {k: v[:, 0] for k, v in metrics.items()}

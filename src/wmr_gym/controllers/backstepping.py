@@ -7,7 +7,7 @@ from typing import ClassVar
 
 from .._jit import jit
 from ..dynamics import wheel_torques
-from ..params import COM_OFFSET, CORIOLIS, MASS_RADIUS, OMEGA_GAIN
+from ..params import COEF
 from .gains import Gains
 
 KINEMATIC_BOUNDS = {"k1": (0.1, 300.0), "k2": (0.1, 300.0), "k3": (0.1, 300.0)}
@@ -45,6 +45,10 @@ def backstepping_torques(k4, k5, z1, z2, v, omega, v_c_dot, omega_c_dot, coef):
 
     ``coef`` is the controller's nominal model (it may differ from the plant).
     """
-    u1 = coef[MASS_RADIUS] * (-coef[COM_OFFSET] * omega * omega + v_c_dot + k4 * z1)  # eq. (23)
-    u2 = (omega_c_dot + coef[CORIOLIS] * v * omega + k5 * z2) / coef[OMEGA_GAIN]  # eq. (28)
+    u1 = coef[COEF.mass_radius] * (
+        -coef[COEF.com_offset] * omega * omega + v_c_dot + k4 * z1
+    )  # eq. (23)
+    u2 = (omega_c_dot + coef[COEF.coriolis] * v * omega + k5 * z2) / coef[
+        COEF.omega_gain
+    ]  # eq. (28)
     return wheel_torques(u1, u2)  # eq. (30), (31)

@@ -22,11 +22,20 @@ from typing import Any
 import numpy as np
 
 from .. import kernel
+from .._jit import bind
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
-from .observation import end_flags, episode_metrics, observe, prepare_decision, step_rewards
+from .observation import (
+    DecisionSettings,
+    Episodes,
+    decide,
+    decide_serial,
+    first_bad_action,
+    observation_names,
+    observe,
+)
 
 MODES = ("torque", "backstepping", "pid")
 DEFAULT_TORQUE_LIMIT = 1.0  # N m per wheel, torque mode
@@ -159,21 +168,35 @@ def resolve_scenarios(scenario: Any, count: int) -> list[Scenario]:
     return [get_scenario(s) for s in items]
 
 
-class RobotBatch:
-    """B robots of one configuration: the kernel inputs (from ``build_batch``), the persistent
-    per-member arrays (state, controller memory, accumulators, |z| buffer, sample windows,
-    decision counters) and the latest observation, batch axis first."""
+def _require_real(actions: Any) -> None:
+    if np.iscomplexobj(actions):
+        raise ValueError(f"actions must be real numbers, got {actions!r}")
 
-    def __init__(self, config: EnvConfig, scenarios: list[Scenario], *, parallel: bool):
+
+class RobotBatch:
+    """B robots of one configuration: the kernel's member record (from ``build_batch``), the
+    persistent member state, the episodes' bookkeeping and the decision settings, batch axis
+    first. One decision of every robot is one compiled call (:func:`observation.decide`)."""
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        scenarios: list[Scenario],
+        *,
+        parallel: bool,
+        max_steps: int | None = None,
+    ):
         self.config = config
-        self._advance = kernel.advance_batch if parallel else kernel.advance_batch_serial
+        self.max_steps = max_steps
+        self._decide = decide if parallel else decide_serial
         cls = config.gains_class
         self.centre_gains = None if cls is None else cls.denormalize(np.zeros(config.action_size))
         self.set_scenarios(scenarios)
 
     def set_scenarios(self, scenarios: list[Scenario]) -> None:
         """Rebuild the kernel inputs for these scenarios (one per member, one duration); every
-        member must be reset afterwards."""
+        member must be reset afterwards. Episodes are truncated after ``max_steps`` decisions
+        (None: at the horizon)."""
         cfg = self.config
         size = len(scenarios)
         if cfg.gains_mode:
@@ -192,142 +215,117 @@ class RobotBatch:
         self.size = size
         self.n_steps = b.n_steps
         self.n_decisions = -(-b.n_steps // cfg.n_sub)
-        self.gains = b.gains
-        self.state = b.state0.copy()
-        self.cstate = np.zeros((size, kernel.N_CONTROLLER_STATE))
-        self.acc = kernel.new_accumulators(size)
-        self.zbuf = np.zeros((size, b.n_steps + 1, 2))
-        self.ext_tau = np.zeros((size, 2))
-        self.k0 = np.zeros(size, dtype=np.int64)
-        self.k1 = np.zeros(size, dtype=np.int64)
-        self.decision = np.zeros(size, dtype=np.int64)
-        self.obs = np.zeros((size, 10 if cfg.gains_mode else 8), dtype=np.float32)
-        self.position_error = np.zeros(size)
-        self.lost = np.zeros(size, dtype=np.bool_)
-        self.terminated = np.zeros(size, dtype=np.bool_)
-        self.at_horizon = np.zeros(size, dtype=np.bool_)
-        self.truncated = np.zeros(size, dtype=np.bool_)
-        self.capped_cost = np.zeros(size)
-        self._torque_scale = 0.0 if cfg.torque_limit is None else cfg.torque_limit
-        # argument tuples of the compiled calls; the arrays are updated in place
-        self._advance_args = (
-            *b.inputs,  # self.gains is b.gains: actions write into it in place
-            self.ext_tau,
-            self.state,
-            self.cstate,
-            self.acc,
-            self.zbuf,
-            self.k0,
-            self.k1,
-            b.n_steps,
-            b.dt,
+        self.members = b.members  # actions write the gains in force into members.gains in place
+        self.gains = b.members.gains
+        self.member_state = kernel.new_member_state(b.state0, b.n_steps)
+        self.state = self.member_state.state
+        self.n_obs = len(observation_names(cfg.gains_mode))
+        self.episodes = Episodes(
+            decision=np.zeros(size, dtype=np.int64),
+            active=np.ones(size, dtype=np.bool_),
+            obs=np.zeros((size, self.n_obs), dtype=np.float32),
+            position_error=np.zeros(size),
+            lost=np.zeros(size, dtype=np.bool_),
+            terminated=np.zeros(size, dtype=np.bool_),
+            at_horizon=np.zeros(size, dtype=np.bool_),
+            truncated=np.zeros(size, dtype=np.bool_),
+            capped_cost=np.zeros(size),
+            rewards=np.zeros(size),
+            metrics=np.zeros((size, kernel.N_METRICS)),
         )
-        self._observe_args = (
-            cfg.gains_mode,
-            self.gains,
-            b.nominal,
-            b.ref_kind,
-            b.ref,
-            self.state,
-            self.k1,
-            b.n_steps,
-            b.dt,
-            self.obs,
-            self.position_error,
+        self.obs = self.episodes.obs
+        self.actions = np.zeros((size, cfg.action_size))
+        w = cfg.weights
+        self.settings = DecisionSettings(
+            n_sub=cfg.n_sub,
+            n_decisions=self.n_decisions,
+            max_steps=self.n_decisions if self.max_steps is None else int(self.max_steps),
+            max_position_error=cfg.max_position_error,
+            torque_scale=0.0 if cfg.torque_limit is None else cfg.torque_limit,
+            weight_position=w.position,
+            weight_heading=w.heading,
+            weight_energy=w.energy,
+            cost_cap=w.cap,
+            diverged_penalty=w.diverged_penalty,
+        )
+        self._step = bind(
+            self._decide,
+            self.members,
+            self.member_state,
+            self.episodes,
+            b.horizon,
+            self.settings,
+            self.actions,
         )
 
     def reset_members(self, members: Any, postures: np.ndarray) -> None:
         """Start new episodes for ``members`` (an index array or slice) at ``postures`` (m, 3)
         with the scenarios' initial velocities; the gains in force become the box centre."""
-        self.state[members, :3] = postures
-        self.state[members, 3:] = self.batch.state0[members, 3:]
-        self.cstate[members] = 0.0
-        self.acc[members] = kernel.new_accumulators(1)
-        self.capped_cost[members] = 0.0
-        self.k0[members] = 0
-        self.k1[members] = 0
-        self.decision[members] = 0
+        ms = self.member_state
+        ms.state[members, :3] = postures
+        ms.state[members, 3:] = self.batch.state0[members, 3:]
+        ms.memory[members] = 0.0
+        ms.acc[members] = kernel.new_accumulators(1)
+        ms.k0[members] = 0
+        ms.k1[members] = 0
+        self.episodes.capped_cost[members] = 0.0
+        self.episodes.decision[members] = 0
         if self.centre_gains is not None:
             self.gains[members, : self.centre_gains.size] = self.centre_gains
 
     def observe(self) -> None:
-        """Refresh ``obs`` and ``position_error`` of every member."""
-        observe(*self._observe_args)
+        """Refresh the observation and position error of every member."""
+        observe(self.members, self.member_state, self.episodes, self.batch.horizon)
 
-    def load(self, actions: np.ndarray, active: np.ndarray, all_active: bool) -> None:
-        """Validate the (B, k) float64 actions of the active members and set up their decision:
-        held torques or gains, sample windows. Nothing changes if an action is not finite."""
-        bad = prepare_decision(
-            actions,
-            not self.config.gains_mode,
-            self._torque_scale,
-            self.ext_tau,
-            active,
-            self.decision,
-            self.config.n_sub,
-            self.n_steps,
-            self.k0,
-            self.k1,
-        )
-        if bad >= 0:
-            member, column = divmod(bad, actions.shape[1])
-            raise ValueError(
-                f"action must be finite; got {actions[member, column]} at index {column}"
-                + (f" of environment {member}" if self.size > 1 else "")
-            )
+    def step(self, actions: Any, active: np.ndarray | None = None) -> int:
+        """One decision of every member with the (B, k) ``actions`` of the active members (all
+        by default): held torques or gains, the kernel's advance, observation, end flags,
+        rewards and the metrics of the episodes that end; returns how many ended.
+
+        ValueError, with nothing changed, for an action that is not a finite real number.
+        """
+        _require_real(actions)
+        ep = self.episodes
+        if active is None:
+            ep.active[:] = True
+        else:
+            ep.active[:] = active
+        self.actions[:] = actions
         if self.centre_gains is not None:
-            g = self.config.gains_class.denormalize(actions)
-            k = self.centre_gains.size
-            if all_active:
-                self.gains[:, :k] = g
-            else:
-                self.gains[active, :k] = g[active]
+            self._load_gains()
+        bad, ended = self._step()
+        if bad >= 0:
+            raise self._action_error(self.actions, bad)
+        return ended
 
-    def advance(self, active: np.ndarray, max_steps: int) -> int:
-        """Run every member over its sample window through the compiled kernel, observe, and set
-        the episode-end flags ``lost``, ``terminated``, ``at_horizon`` and ``truncated`` (after
-        ``max_steps`` decisions or at the horizon) of the active members; returns how many
-        episodes ended (terminated or at the horizon)."""
-        self._advance(*self._advance_args)
-        observe(*self._observe_args)
-        return end_flags(
-            self.acc,
-            self.position_error,
-            active,
-            self.decision,
-            self.n_decisions,
-            max_steps,
-            self.config.max_position_error,
-            self.lost,
-            self.terminated,
-            self.at_horizon,
-            self.truncated,
+    def check_actions(self, actions: Any, active: np.ndarray) -> None:
+        """ValueError naming the first action of an active member that is not a finite real
+        number; nothing changes."""
+        _require_real(actions)
+        a = np.asarray(actions, dtype=np.float64).reshape(self.actions.shape)
+        bad = first_bad_action(a, active)
+        if bad >= 0:
+            raise self._action_error(a, bad)
+
+    def _action_error(self, actions: np.ndarray, bad: int) -> ValueError:
+        member, column = divmod(bad, actions.shape[1])
+        return ValueError(
+            f"action must be finite; got {actions[member, column]} at index {column}"
+            + (f" of environment {member}" if self.size > 1 else "")
         )
 
-    def rewards(self) -> np.ndarray:
-        """(B,) rewards of the decision just advanced (:func:`step_rewards`); members reset this
-        step earn 0."""
-        w = self.config.weights
-        rewards = np.empty(self.size)
-        step_rewards(
-            self.acc,
-            self.terminated,
-            w.position,
-            w.heading,
-            w.energy,
-            w.cap,
-            w.diverged_penalty,
-            self.capped_cost,
-            rewards,
-        )
-        return rewards
-
-    def metrics(self, done: np.ndarray) -> np.ndarray:
-        """(B, N_METRICS) kernel metrics of the episodes that ended (rows where ``done``, zeros
-        elsewhere); lost members are marked diverged first."""
-        out = np.zeros((self.size, kernel.N_METRICS))
-        episode_metrics(self.acc, self.zbuf, done, self.lost, self.config.dt, self.n_steps, out)
-        return out
+    def _load_gains(self) -> None:
+        """Gains mode: the active members' actions become the gains in force (log-uniform
+        within the Gains record's bounds); nothing changes if an action is not finite."""
+        ep = self.episodes
+        if first_bad_action(self.actions, ep.active) >= 0:
+            return  # the compiled step reports it
+        g = self.config.gains_class.denormalize(self.actions)
+        k = self.centre_gains.size
+        if ep.active.all():
+            self.gains[:, :k] = g
+        else:
+            self.gains[ep.active, :k] = g[ep.active]
 
     def gains_dict(self, member: int) -> dict[str, float]:
         names = self.config.gains_class.names()

@@ -1,27 +1,83 @@
-"""The environments' observation and the per-decision bookkeeping around the kernel, compiled:
-action checks and sample windows, episode-end flags, end-of-episode metrics.
+"""The environments' observation and their decision step, compiled: action checks and sample
+windows, the kernel's advance, the observation, episode-end flags, rewards and end-of-episode
+metrics, all in one compiled call per step.
 
 Every function works on batch arrays (batch axis first), so the single env (a batch of one) and
-the vector env share them. The observation reuses the kernel's reference, frame-error and kinematic-law
-functions at the current state and time; there is no second copy of that math.
+the vector env share them. The observation reuses the kernel's reference, frame-error and
+kinematic-law functions at the current state and time; there is no second copy of that math.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from gymnasium import spaces
+from numba import prange
 
-from .._jit import jit
+from .._jit import jit, twin_builds
 from ..controllers.kinematic import frame_error, velocity_command
 from ..cost import running_cost
-from ..kernel import ACC_DIVERGED, ACC_ENERGY, ACC_ITAE, ACC_ITAE_HEADING, finalize_metrics
-from ..params import COM_OFFSET
+from ..kernel import (
+    ACC,
+    KINEMATIC_GAIN,
+    N_COLUMNS,
+    TORQUE,
+    advance_member,
+    finalize_metrics,
+    load_state,
+)
+from ..layouts import index_table
+from ..params import COEF
 from ..references import reference_frame
 
 TRACKING_NAMES = ("e1", "e2", "sin_e3", "cos_e3", "v", "omega", "v_r", "omega_r")
 GAINS_NAMES = (*TRACKING_NAMES, "z1", "z2")
+OBS = index_table("Observation", GAINS_NAMES)  # the tracking entries lead in both modes
+BOUNDED_NAMES = ("sin_e3", "cos_e3")  # in [-1, 1]; every other entry is unbounded
+
+Episodes = namedtuple(
+    "Episodes",
+    (
+        "decision",
+        "active",
+        "obs",
+        "position_error",
+        "lost",
+        "terminated",
+        "at_horizon",
+        "truncated",
+        "capped_cost",
+        "rewards",
+        "metrics",
+    ),
+)
+Episodes.__doc__ = """Per-member episode bookkeeping of an env batch: ``decision`` (B,) int64
+decisions taken, ``active`` (B,) bool members that step (the others restart), ``obs`` (B, n_obs)
+float32, ``position_error`` (B,) [m], the end flags ``lost``, ``terminated``, ``at_horizon``,
+``truncated`` (B,) bool, ``capped_cost`` (B,) cost so far, ``rewards`` (B,) of the last step and
+``metrics`` (B, N_METRICS) of the episodes that ended on it (zero rows elsewhere)."""
+
+DecisionSettings = namedtuple(
+    "DecisionSettings",
+    (
+        "n_sub",
+        "n_decisions",
+        "max_steps",
+        "max_position_error",
+        "torque_scale",
+        "weight_position",
+        "weight_heading",
+        "weight_energy",
+        "cost_cap",
+        "diverged_penalty",
+    ),
+)
+DecisionSettings.__doc__ = """What an env's decisions share: ``n_sub`` physics steps per
+decision, ``n_decisions`` to the horizon, ``max_steps`` decisions before truncation,
+``max_position_error`` [m] before the robot counts as lost, ``torque_scale`` [N m] per unit of
+torque-mode action, and the cost weights, cap and divergence penalty of the reward."""
 
 
 def observation_names(gains_mode: bool) -> tuple[str, ...]:
@@ -31,75 +87,75 @@ def observation_names(gains_mode: bool) -> tuple[str, ...]:
 
 def observation_space(gains_mode: bool) -> spaces.Box:
     """float32 Box of the observation: sin e3 and cos e3 in [-1, 1], everything else unbounded."""
-    n = len(observation_names(gains_mode))
-    high = np.full(n, np.inf, dtype=np.float32)
-    high[2:4] = 1.0
+    names = observation_names(gains_mode)
+    high = np.array([1.0 if n in BOUNDED_NAMES else np.inf for n in names], dtype=np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
 
 
 @jit
-def prepare_decision(
-    actions, load_torques, torque_scale, ext_tau, active, decision, n_sub, n_steps, k0, k1
-):
-    """Check the actions of the active members and set every member's sample window.
-
-    Returns the flat index (member * width + column) of the first non-finite action of an active
-    member, or -1; on -1 only, for each active member it clips the action to [-1, 1], writes
-    ``torque_scale`` times it to ``ext_tau`` if ``load_torques``, sets [k0, k1) to the samples of
-    its next decision (the last one ends at n_steps + 1 so that the final sample is recorded) and
-    counts the decision; an inactive member gets the empty window [0, 0) and decision 0.
-    """
+def first_bad_action(actions, active):
+    """The flat index (member * width + column) of the first non-finite action of an active
+    member, or -1."""
     width = actions.shape[1]
     for i in range(actions.shape[0]):
         if active[i]:
             for j in range(width):
                 if not abs(actions[i, j]) < math.inf:
                     return i * width + j
-    for i in range(actions.shape[0]):
-        if not active[i]:
-            k0[i] = 0
-            k1[i] = 0
-            decision[i] = 0
-            continue
-        if load_torques:
-            ext_tau[i, 0] = torque_scale * min(max(actions[i, 0], -1.0), 1.0)
-            ext_tau[i, 1] = torque_scale * min(max(actions[i, 1], -1.0), 1.0)
-        start = decision[i] * n_sub
-        end = start + n_sub
-        k0[i] = start if start < n_steps else n_steps + 1
-        k1[i] = end if end < n_steps else n_steps + 1
-        decision[i] += 1
     return -1
 
 
 @jit
-def observe(with_z, gains, nominal, ref_kind, ref, state, k1, n_steps, dt, obs, position_error):
+def _open_windows(m, ms, ep, horizon, settings, actions):
+    """For each active member: clip its action to [-1, 1], load ``torque_scale`` times it as the
+    held torques in torque mode, set [k0, k1) to the samples of its next decision (the last one
+    ends at n_steps + 1 so that the final sample is recorded) and count the decision; an inactive
+    member gets the empty window [0, 0) and decision 0."""
+    n_steps = horizon.n_steps
+    for i in range(actions.shape[0]):
+        if not ep.active[i]:
+            ms.k0[i] = 0
+            ms.k1[i] = 0
+            ep.decision[i] = 0
+            continue
+        if m.controller == TORQUE:
+            ms.ext_tau[i, 0] = settings.torque_scale * min(max(actions[i, 0], -1.0), 1.0)
+            ms.ext_tau[i, 1] = settings.torque_scale * min(max(actions[i, 1], -1.0), 1.0)
+        start = ep.decision[i] * settings.n_sub
+        end = start + settings.n_sub
+        ms.k0[i] = start if start < n_steps else n_steps + 1
+        ms.k1[i] = end if end < n_steps else n_steps + 1
+        ep.decision[i] += 1
+
+
+@jit
+def observe(m, ms, ep, horizon):
     """Observation of every member at its current state and sample min(k1, n_steps).
 
-    Writes (e1, e2, sin e3, cos e3, v, omega, v_r, omega_r) and, if ``with_z``, z1 = v_c - v and
-    z2 = omega_c - omega of the kinematic law with the member's gains, into ``obs`` (float32), and
-    the position error sqrt(e1^2 + e2^2) [m] into ``position_error``.
+    Writes (e1, e2, sin e3, cos e3, v, omega, v_r, omega_r) and, in gains mode, z1 = v_c - v and
+    z2 = omega_c - omega of the kinematic law with the member's gains, into ``ep.obs`` (float32),
+    and the position error sqrt(e1^2 + e2^2) [m] into ``ep.position_error``.
     """
-    for i in range(state.shape[0]):
-        t = min(k1[i], n_steps) * dt
-        x, y, th, v, w = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4]
-        x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(ref_kind[i], ref[i], t)
+    for i in range(ms.state.shape[0]):
+        t = min(ms.k1[i], horizon.n_steps) * horizon.dt
+        x, y, th, v, w = load_state(ms.state[i])
+        x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(m.ref_kind[i], m.ref[i], t)
         e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, math.cos(th), math.sin(th), c_r, s_r)
-        row = obs[i]
-        row[0] = e1
-        row[1] = e2
-        row[2] = s3
-        row[3] = c3
-        row[4] = v
-        row[5] = w
-        row[6] = v_r
-        row[7] = w_r
-        if with_z:
-            g = gains[i]
+        row = ep.obs[i]
+        row[OBS.e1] = e1
+        row[OBS.e2] = e2
+        row[OBS.sin_e3] = s3
+        row[OBS.cos_e3] = c3
+        row[OBS.v] = v
+        row[OBS.omega] = w
+        row[OBS.v_r] = v_r
+        row[OBS.omega_r] = w_r
+        if m.controller != TORQUE:
+            g = m.gains[i]
             v_c, w_c, _, _ = velocity_command(
-                g[0],
-                g[1],
-                g[2],
+                g[KINEMATIC_GAIN.k1],
+                g[KINEMATIC_GAIN.k2],
+                g[KINEMATIC_GAIN.k3],
                 e1,
                 e2,
                 c3,
@@ -110,76 +166,81 @@ def observe(with_z, gains, nominal, ref_kind, ref, state, k1, n_steps, dt, obs, 
                 w_r,
                 v_r_dot,
                 w_r_dot,
-                nominal[i, COM_OFFSET],
+                m.nominal[i, COEF.com_offset],
             )
-            row[8] = v_c - v
-            row[9] = w_c - w
-        position_error[i] = math.sqrt(e1 * e1 + e2 * e2)
+            row[OBS.z1] = v_c - v
+            row[OBS.z2] = w_c - w
+        ep.position_error[i] = math.sqrt(e1 * e1 + e2 * e2)
 
 
 @jit
-def end_flags(
-    acc,
-    position_error,
-    active,
-    decision,
-    n_decisions,
-    max_steps,
-    max_position_error,
-    lost,
-    terminated,
-    at_horizon,
-    truncated,
-):
-    """Episode-end flags of every member after a decision; returns how many episodes ended.
+def _close_decisions(ms, ep, horizon, settings):
+    """End flags, rewards and end-of-episode metrics of every member after a decision; returns
+    how many episodes ended (terminated or at the horizon).
 
     An active member is ``lost`` when its position error exceeds ``max_position_error`` [m] and
-    ``terminated`` when lost or flagged diverged by the kernel; it is ``at_horizon`` after its
-    last decision and ``truncated`` there or after ``max_steps`` decisions. An episode ends
-    (metrics due) when terminated or at the horizon. Inactive members get no flag.
+    ``terminated`` when lost or flagged diverged by the kernel (a lost member is then marked
+    diverged); it is ``at_horizon`` after its last decision and ``truncated`` there or after
+    ``max_steps`` decisions. Its reward is minus its increase of the cost so far
+    (:func:`~wmr_gym.cost.running_cost` of its accumulators, capped at ``cost_cap``); a terminated
+    member's reward brings its return to ``-diverged_penalty``. Inactive members get no flag and
+    a reward of 0.
     """
     ended = 0
-    for i in range(acc.shape[0]):
-        if not active[i]:
-            lost[i] = False
-            terminated[i] = False
-            at_horizon[i] = False
-            truncated[i] = False
+    for i in range(ms.acc.shape[0]):
+        acc = ms.acc[i]
+        ep.metrics[i, :] = 0.0
+        if not ep.active[i]:
+            ep.lost[i] = False
+            ep.terminated[i] = False
+            ep.at_horizon[i] = False
+            ep.truncated[i] = False
+            ep.rewards[i] = 0.0
             continue
-        lost[i] = position_error[i] > max_position_error
-        terminated[i] = lost[i] or acc[i, ACC_DIVERGED] != 0.0
-        at_horizon[i] = decision[i] >= n_decisions
-        truncated[i] = at_horizon[i] or decision[i] >= max_steps
-        if terminated[i] or at_horizon[i]:
+        lost = ep.position_error[i] > settings.max_position_error
+        terminated = lost or acc[ACC.diverged] != 0.0
+        at_horizon = ep.decision[i] >= settings.n_decisions
+        ep.lost[i] = lost
+        ep.terminated[i] = terminated
+        ep.at_horizon[i] = at_horizon
+        ep.truncated[i] = at_horizon or ep.decision[i] >= settings.max_steps
+        cost = running_cost(
+            settings.weight_position,
+            settings.weight_heading,
+            settings.weight_energy,
+            acc[ACC.itae_position],
+            acc[ACC.itae_heading],
+            acc[ACC.energy],
+        )
+        capped = min(cost, settings.cost_cap)
+        penalty = settings.diverged_penalty
+        ep.rewards[i] = ep.capped_cost[i] - (penalty if terminated else capped)
+        ep.capped_cost[i] = capped
+        if terminated or at_horizon:
             ended += 1
+            if lost:
+                acc[ACC.diverged] = 1.0
+            finalize_metrics(acc, ms.zbuf[i], horizon, ep.metrics[i])
     return ended
 
 
-@jit
-def step_rewards(acc, terminated, position, heading, energy, cap, penalty, capped_cost, rewards):
-    """Rewards of the decision just advanced: minus each member's increase of the cost so far
-    (:func:`~wmr_gym.cost.running_cost` of its accumulators with the weights, capped at ``cap``);
-    a terminated member's reward brings its return to ``-penalty``. ``capped_cost`` is updated."""
-    for i in range(acc.shape[0]):
-        cost = running_cost(
-            position,
-            heading,
-            energy,
-            acc[i, ACC_ITAE],
-            acc[i, ACC_ITAE_HEADING],
-            acc[i, ACC_ENERGY],
-        )
-        capped = min(cost, cap)
-        rewards[i] = capped_cost[i] - (penalty if terminated[i] else capped)
-        capped_cost[i] = capped
+def _decide(m, ms, ep, horizon, settings, actions):
+    """One decision of every member: returns ``(bad, ended)``.
+
+    ``bad`` is :func:`first_bad_action` of ``actions`` (B, k) float64; if it is not -1 nothing
+    changes. Else the active members' windows open (:func:`_open_windows`), every member advances
+    through the kernel, and the observation, end flags, rewards and metrics of ``ep`` are
+    refreshed; ``ended`` counts the episodes that ended.
+    """
+    bad = first_bad_action(actions, ep.active)
+    if bad >= 0:
+        return bad, 0
+    _open_windows(m, ms, ep, horizon, settings, actions)
+    no_traj = np.empty((0, N_COLUMNS))
+    for i in prange(ms.state.shape[0]):
+        advance_member(m, i, ms, i, horizon, no_traj)
+    observe(m, ms, ep, horizon)
+    return -1, _close_decisions(ms, ep, horizon, settings)
 
 
-@jit
-def episode_metrics(acc, zbuf, done, lost, dt, n_steps, out):
-    """Kernel metrics (METRIC_NAMES order) of the members whose episode is ``done`` into their
-    rows of ``out``; a ``lost`` member is marked diverged first."""
-    for i in range(acc.shape[0]):
-        if done[i]:
-            if lost[i]:
-                acc[i, ACC_DIVERGED] = 1.0
-            finalize_metrics(acc[i], zbuf[i], dt, n_steps, out[i])
+decide, decide_serial = twin_builds(_decide)

@@ -13,7 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..cost import CostWeights
 from ..metrics import metrics_to_dict
-from ..params import COM_OFFSET, TRACK_WIDTH
+from ..params import COEF
 from ..scenarios import Scenario
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
@@ -120,7 +120,9 @@ class WMRVectorEnv(VectorEnv):
         if parallel is None:
             parallel = self.num_envs >= PARALLEL_MIN_ENVS
         self.parallel = bool(parallel)
-        self._robots = RobotBatch(self.config, self.scenarios, parallel=self.parallel)
+        self._robots = RobotBatch(
+            self.config, self.scenarios, parallel=self.parallel, max_steps=self.max_episode_steps
+        )
         self._rngs: list[np.random.Generator] | None = None
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
         self._all = np.ones(self.num_envs, dtype=np.bool_)
@@ -216,16 +218,15 @@ class WMRVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
         shape = (self.num_envs, self.config.action_size)
-        if a.shape != shape:
-            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+        if np.shape(actions) != shape:
+            raise ValueError(f"actions must have shape {shape}, got {np.shape(actions)}")
         r = self._robots
         restart = self._prev_done
         any_restart = bool(restart.any())
         active = ~restart
-        r.load(a, active, not any_restart)
         if any_restart:
+            r.check_actions(actions, active)  # before any restart draws from the generators
             members = np.flatnonzero(restart)
             noise = self.config.posture_noise
             if np.any(noise > 0):
@@ -235,15 +236,15 @@ class WMRVectorEnv(VectorEnv):
             else:  # no draw: the scenarios' postures
                 postures = r.batch.state0[members, :3]
             r.reset_members(members, postures)
-        max_steps = r.n_decisions if self.max_episode_steps is None else self.max_episode_steps
-        ended = r.advance(active, max_steps)
-        rewards = r.rewards()
-        terminated = r.terminated.copy()
-        truncated = r.truncated.copy()
+        ended = r.step(actions, active)
+        ep = r.episodes
+        rewards = ep.rewards.copy()
+        terminated = ep.terminated.copy()
+        truncated = ep.truncated.copy()
         info = self._info(terminated.copy())
         if ended:
-            done = terminated | r.at_horizon
-            rows = r.metrics(done)
+            done = terminated | ep.at_horizon
+            rows = ep.metrics
             metrics: dict[str, Any] = {}
             for name, values in metrics_to_dict(rows).items():
                 metrics[name] = values
@@ -273,17 +274,17 @@ class WMRVectorEnv(VectorEnv):
             key = id(sc)
             if key not in self._paths:
                 self._paths[key] = reference_path(sc)
-            t = min(int(r.k1[i]), r.n_steps) * self.config.dt
+            t = min(int(r.member_state.k1[i]), r.n_steps) * self.config.dt
             target = sc.reference(t)[:2]
-            plant = r.batch.plant[i]
+            plant = r.members.plant[i]
             frames.append(
                 self._renderer.draw(
                     self._paths[key],
                     self._trail[i, : self._trail_len[i]],
                     r.state[i],
                     (float(target[0]), float(target[1])),
-                    float(plant[COM_OFFSET]),
-                    float(plant[TRACK_WIDTH]),
+                    float(plant[COEF.com_offset]),
+                    float(plant[COEF.track_width]),
                     f"{sc.name} [{i}], t = {t:.2f} s",
                 )
             )

@@ -11,7 +11,7 @@ from gymnasium import logger, spaces
 
 from ..cost import CostWeights
 from ..metrics import metrics_to_dict
-from ..params import COM_OFFSET, TRACK_WIDTH
+from ..params import COEF
 from ..scenarios import Scenario, get_scenario
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
@@ -196,9 +196,7 @@ class WMREnv(gym.Env):
         self.observation_space = observation_space(self.config.gains_mode)
         self.observation_names = observation_names(self.config.gains_mode)
         self._robots = RobotBatch(self.config, [self.scenario], parallel=False)
-        self._action = np.zeros((1, k))
         self._action_shape = (k,)
-        self._active = np.ones(1, dtype=np.bool_)
         self._ended = True
         self._renderer = None
         self._path = None
@@ -214,7 +212,7 @@ class WMREnv(gym.Env):
     def time(self) -> float:
         """Time [s] of the current observation."""
         r = self._robots
-        return min(int(r.k1[0]), r.n_steps) * self.config.dt
+        return min(int(r.member_state.k1[0]), r.n_steps) * self.config.dt
 
     @property
     def episode_steps(self) -> int:
@@ -267,24 +265,22 @@ class WMREnv(gym.Env):
                 raise ValueError(
                     f"action must have shape {self._action_shape}, got {np.shape(action)}"
                 )
-        self._action[0] = action
         r = self._robots
-        r.load(self._action, self._active, True)
-        ended = r.advance(self._active, r.n_decisions)
-        reward = float(r.rewards()[0])
-        terminated = bool(r.terminated[0])
+        ended = r.step(action)
+        ep = r.episodes
+        terminated = bool(ep.terminated[0])
         info: dict[str, Any] = {"diverged": terminated}
         if self.config.gains_mode:
             info["gains"] = r.gains_dict(0)
         if ended:
-            info["metrics"] = metrics_to_dict(r.metrics(self._active)[0])
+            info["metrics"] = metrics_to_dict(ep.metrics[0])
             self._ended = True
         if self.render_mode is not None:
             self._trail[self._trail_len] = r.state[0, :2]
             self._trail_len += 1
             if self.render_mode == "human":
                 self.render()
-        return r.obs[0].copy(), reward, terminated, bool(r.truncated[0]), info
+        return r.obs[0].copy(), float(ep.rewards[0]), terminated, bool(ep.truncated[0]), info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -301,14 +297,14 @@ class WMREnv(gym.Env):
             self._path = reference_path(self.scenario)
         t = self.time
         target = self.scenario.reference(t)[:2]
-        plant = self._robots.batch.plant[0]
+        plant = self._robots.members.plant[0]
         return self._renderer.draw(
             self._path,
             self._trail[: self._trail_len],
             self._robots.state[0],
             (float(target[0]), float(target[1])),
-            float(plant[COM_OFFSET]),
-            float(plant[TRACK_WIDTH]),
+            float(plant[COEF.com_offset]),
+            float(plant[COEF.track_width]),
             f"{self.scenario.name}, t = {t:.2f} s",
         )
 

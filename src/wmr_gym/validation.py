@@ -1,0 +1,84 @@
+"""The one set of input checks of the package: the library, the envs and the command line all
+call these, so every bad value gets the same kind of message, naming the value and what is
+allowed.
+
+Numbers are real numbers: Python ints and floats and numpy's integer and floating scalars
+(``np.float32`` as well as ``np.float64``); bools, complex numbers and strings are not.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+
+def real_number(name: str, value: Any) -> float:
+    """``value`` as a float if it is a real number (NaN and infinities included), else ValueError."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    return float(value)
+
+
+def _units(unit: str) -> str:
+    return f" {unit}" if unit else ""
+
+
+def finite(name: str, value: Any, unit: str = "") -> float:
+    """A finite real number [unit]."""
+    number = real_number(name, value)
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be a finite number{_units(unit)}, got {value!r}")
+    return number
+
+
+def positive(name: str, value: Any, unit: str = "") -> float:
+    """A finite real number > 0 [unit]."""
+    number = real_number(name, value)
+    if not (math.isfinite(number) and number > 0):
+        raise ValueError(f"{name} must be finite and > 0{_units(unit)}, got {value!r}")
+    return number
+
+
+def non_negative(name: str, value: Any, unit: str = "") -> float:
+    """A finite real number >= 0 [unit]."""
+    number = real_number(name, value)
+    if not (math.isfinite(number) and number >= 0):
+        raise ValueError(f"{name} must be finite and >= 0{_units(unit)}, got {value!r}")
+    return number
+
+
+def finite_vector(name: str, value: Any, size: int, what: str = "numbers") -> np.ndarray:
+    """``size`` finite real numbers as a float64 array; ``what`` describes them in the error."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):
+        array = None
+    if (
+        array is None
+        or array.shape != (size,)
+        or not (np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating))
+        or not np.all(np.isfinite(array))
+    ):
+        raise ValueError(f"{name} must be {size} finite {what}, got {value!r}")
+    return array.astype(float)
+
+
+def whole_steps(name: str, span: float, dt: float) -> int:
+    """The number of steps n >= 1 of ``dt`` [s] in ``span`` [s], which must be a whole number."""
+    n = round(span / dt)
+    if n < 1 or abs(n * dt - span) > 1e-9 * max(1.0, span):
+        raise ValueError(f"{name} {span!r} s is not a whole number of steps of dt = {dt!r} s")
+    return int(n)
+
+
+def one_of(name: str, value: Any, allowed: Sequence[Any]) -> Any:
+    """``value`` if it is one of ``allowed``, else ValueError listing them."""
+    if not any(value is a or (type(value) is type(a) and value == a) for a in allowed):
+        names = ", ".join(str(a) for a in allowed)
+        raise ValueError(f"unknown {name} {value!r}; allowed: {names}")
+    return value
