@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numba import vectorize
+
+from .validation import non_negative
 
 
 @vectorize(["float64(float64, float64, float64, float64, float64, float64)"], cache=True)
@@ -37,9 +38,7 @@ class CostWeights:
 
     def __post_init__(self) -> None:
         for name in ("position", "heading", "energy", "diverged_penalty"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"cost weight {name} must be finite and >= 0, got {value!r}")
+            non_negative(f"cost weight {name}", getattr(self, name))
 
     @property
     def cap(self) -> float:

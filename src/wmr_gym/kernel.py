@@ -53,8 +53,14 @@ for _record in (BacksteppingGains, PIDGains):
         raise ImportError(f"{_record.__name__} must start with the kinematic gains k1, k2, k3")
 MAX_GAINS = max(len(BACKSTEPPING_GAIN), len(PID_GAIN))
 
-STATE_NAMES = ("x", "y", "theta", "v", "omega")
+POSTURE_NAMES = ("x", "y", "theta")  # m, m, rad
+VELOCITY_NAMES = ("v", "omega")  # m/s, rad/s
+STATE_NAMES = (*POSTURE_NAMES, *VELOCITY_NAMES)
 STATE = index_table("StateSlot", STATE_NAMES)
+POSTURE = slice(STATE.x, STATE.theta + 1)  # the state row's posture part
+POSITION = slice(STATE.x, STATE.y + 1)
+VELOCITY = slice(STATE.v, STATE.omega + 1)
+WHEEL = index_table("Wheel", ("right", "left"))  # slots of a (tau_R, tau_L) row
 MEMORY = index_table(
     "MemorySlot", ("integral_z1", "integral_z2", "previous_z1", "previous_z2")
 )  # the PID's integrals and previous errors
@@ -183,7 +189,7 @@ def _control(member, s, t, memory, ext_tau, dt, first):
     e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, cos_th, sin_th, c_r, s_r)
     e3 = angle_of(s3, c3)
     if ctrl == TORQUE:
-        return ext_tau[0], ext_tau[1], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
+        return ext_tau[WHEEL.right], ext_tau[WHEEL.left], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
     v_c, w_c, v_c_dot, w_c_dot = velocity_command(
         g[KINEMATIC_GAIN.k1],
         g[KINEMATIC_GAIN.k2],

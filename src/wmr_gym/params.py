@@ -7,12 +7,12 @@ and :meth:`RobotParams.paper` is one physical set that reproduces all four.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from .layouts import index_table
+from .validation import non_negative, positive
 
 # The coefficient vector the compiled kernel reads (one row per robot): the raw parameters, then
 # the derived combinations of eq. (9), each a property of RobotParams of the same name.
@@ -51,12 +51,8 @@ class RobotParams:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not math.isfinite(value):
-                raise ValueError(f"RobotParams.{name} must be finite, got {value!r}")
-            allowed_zero = name == "com_offset"
-            if value < 0 or (value == 0 and not allowed_zero):
-                bound = ">= 0" if allowed_zero else "> 0"
-                raise ValueError(f"RobotParams.{name} must be {bound}, got {value!r}")
+            check = non_negative if name == "com_offset" else positive  # a = 0: CoM on the axle
+            check(f"RobotParams.{name}", value)
 
     @classmethod
     def paper(cls) -> RobotParams:

@@ -16,6 +16,7 @@ import numpy as np
 
 from ._jit import jit
 from .angles import angle_of
+from .layouts import index_table
 from .validation import positive
 
 LINE, CIRCLE, FIGURE_EIGHT, SINUSOID = 0, 1, 2, 3
@@ -26,6 +27,12 @@ REFERENCE_KINDS = {
     "sinusoid": SINUSOID,
 }
 N_REFERENCE_PARAMS = 8
+# Each kind's parameter vector (zero-padded to N_REFERENCE_PARAMS); rates in rad/s, phase in rad.
+LINE_PARAM = index_table("LineParam", ("x0", "y0", "vx", "vy"))
+CIRCLE_PARAM = index_table("CircleParam", ("cx", "cy", "radius", "rate", "phase"))
+FIGURE_EIGHT_PARAM = index_table("FigureEightParam", ("cx", "cy", "ax", "ay", "rate"))
+SINUSOID_PARAM = index_table("SinusoidParam", ("x0", "y0", "vx", "amplitude", "rate"))
+REFERENCE_STATE_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "v_r_dot", "omega_r_dot")
 
 
 @jit
@@ -33,16 +40,17 @@ def _curve(kind, p, t):
     """p_r(t) and its first three derivatives: (x, y, x', y', x'', y'', x''', y''');
     NaN for an unknown kind, which the kernel reports as divergence (Python callers are stopped
     earlier by :func:`reference_kind`)."""
-    if kind == LINE:  # p = (x0, y0, velocity x, velocity y)
-        return p[0] + p[2] * t, p[1] + p[3] * t, p[2], p[3], 0.0, 0.0, 0.0, 0.0
-    if kind == CIRCLE:  # p = (cx, cy, radius, angular rate, phase at t = 0)
-        R, w = p[2], p[3]
-        ph = p[4] + w * t
+    if kind == LINE:
+        x0, y0, vx, vy = p[LINE_PARAM.x0], p[LINE_PARAM.y0], p[LINE_PARAM.vx], p[LINE_PARAM.vy]
+        return x0 + vx * t, y0 + vy * t, vx, vy, 0.0, 0.0, 0.0, 0.0
+    if kind == CIRCLE:
+        R, w = p[CIRCLE_PARAM.radius], p[CIRCLE_PARAM.rate]
+        ph = p[CIRCLE_PARAM.phase] + w * t
         c, s = math.cos(ph), math.sin(ph)
         w2 = w * w
         return (
-            p[0] + R * c,
-            p[1] + R * s,
+            p[CIRCLE_PARAM.cx] + R * c,
+            p[CIRCLE_PARAM.cy] + R * s,
             -R * w * s,
             R * w * c,
             -R * w2 * c,
@@ -50,15 +58,14 @@ def _curve(kind, p, t):
             R * w2 * w * s,
             -R * w2 * w * c,
         )
-    if (
-        kind == FIGURE_EIGHT
-    ):  # p = (cx, cy, x amplitude, y amplitude, angular rate); x:y = 1:2 Lissajous
-        ax, ay, w = p[2], p[3], p[4]
+    if kind == FIGURE_EIGHT:  # x:y = 1:2 Lissajous
+        ax, ay = p[FIGURE_EIGHT_PARAM.ax], p[FIGURE_EIGHT_PARAM.ay]
+        w = p[FIGURE_EIGHT_PARAM.rate]
         s1, c1 = math.sin(w * t), math.cos(w * t)
         s2, c2 = math.sin(2.0 * w * t), math.cos(2.0 * w * t)
         return (
-            p[0] + ax * s1,
-            p[1] + ay * s2,
+            p[FIGURE_EIGHT_PARAM.cx] + ax * s1,
+            p[FIGURE_EIGHT_PARAM.cy] + ay * s2,
             ax * w * c1,
             2.0 * ay * w * c2,
             -ax * w * w * s1,
@@ -66,12 +73,12 @@ def _curve(kind, p, t):
             -ax * w**3 * c1,
             -8.0 * ay * w**3 * c2,
         )
-    if kind == SINUSOID:  # p = (x0, y0, forward speed, amplitude, angular rate), along +x
-        vx, A, w = p[2], p[3], p[4]
+    if kind == SINUSOID:  # advancing along +x
+        vx, A, w = p[SINUSOID_PARAM.vx], p[SINUSOID_PARAM.amplitude], p[SINUSOID_PARAM.rate]
         s1, c1 = math.sin(w * t), math.cos(w * t)
         return (
-            p[0] + vx * t,
-            p[1] + A * s1,
+            p[SINUSOID_PARAM.x0] + vx * t,
+            p[SINUSOID_PARAM.y0] + A * s1,
             vx,
             A * w * c1,
             0.0,
@@ -109,7 +116,7 @@ def reference_state(kind, p, t):
 
 @jit
 def _reference_table(kind, p, t):
-    out = np.empty((t.shape[0], 7))
+    out = np.empty((t.shape[0], len(REFERENCE_STATE_NAMES)))
     for i in range(t.shape[0]):
         out[i, :] = reference_state(kind, p, t[i])
     return out
@@ -150,6 +157,11 @@ class Reference:
         return table[0] if np.ndim(t) == 0 else table
 
 
+def _pack(table: tuple, **values: float) -> np.ndarray:
+    """A kind's parameter vector in the order of its table."""
+    return np.array([values[name] for name in table._fields], dtype=float)
+
+
 def _require_positive(**values: float) -> None:
     for name, value in values.items():
         positive(name, value)
@@ -172,7 +184,7 @@ class LineReference(Reference):
 
     def params(self) -> np.ndarray:
         vx, vy = self.speed * math.cos(self.heading), self.speed * math.sin(self.heading)
-        return np.array([self.start[0], self.start[1], vx, vy])
+        return _pack(LINE_PARAM, x0=self.start[0], y0=self.start[1], vx=vx, vy=vy)
 
 
 @dataclass(frozen=True)
@@ -191,7 +203,14 @@ class CircleReference(Reference):
 
     def params(self) -> np.ndarray:
         rate = self.speed / self.radius
-        return np.array([self.center[0], self.center[1], self.radius, rate, self.phase])
+        return _pack(
+            CIRCLE_PARAM,
+            cx=self.center[0],
+            cy=self.center[1],
+            radius=self.radius,
+            rate=rate,
+            phase=self.phase,
+        )
 
 
 @dataclass(frozen=True)
@@ -214,7 +233,14 @@ class FigureEightReference(Reference):
 
     def params(self) -> np.ndarray:
         w = 2 * math.pi / self.period
-        return np.array([self.center[0], self.center[1], self.amplitude_x, self.amplitude_y, w])
+        return _pack(
+            FIGURE_EIGHT_PARAM,
+            cx=self.center[0],
+            cy=self.center[1],
+            ax=self.amplitude_x,
+            ay=self.amplitude_y,
+            rate=w,
+        )
 
 
 @dataclass(frozen=True)
@@ -234,4 +260,11 @@ class SinusoidReference(Reference):
 
     def params(self) -> np.ndarray:
         w = 2 * math.pi / self.period
-        return np.array([self.start[0], self.start[1], self.forward_speed, self.amplitude, w])
+        return _pack(
+            SINUSOID_PARAM,
+            x0=self.start[0],
+            y0=self.start[1],
+            vx=self.forward_speed,
+            amplitude=self.amplitude,
+            rate=w,
+        )

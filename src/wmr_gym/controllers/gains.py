@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import astuple, dataclass, fields
 from typing import Any, ClassVar
 
 import numpy as np
+
+from ..validation import finite, real_number
 
 
 @dataclass(frozen=True)
@@ -25,13 +25,7 @@ class Gains:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(
-                value
-            ):
-                raise ValueError(
-                    f"gain {f.name!r} of {self.controller} must be a finite number, got {value!r}"
-                )
+            finite(f"gain {f.name!r} of {self.controller}", getattr(self, f.name))
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -97,10 +91,4 @@ class Gains:
         missing = [n for n in names if n not in values]
         if missing:
             raise ValueError(f"missing {cls.controller} gain(s): {', '.join(missing)}")
-        converted = {}
-        for n in names:
-            v = values[n]
-            if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                raise ValueError(f"gain {n!r} must be a number, got {v!r}")
-            converted[n] = float(v)
-        return cls(**converted)
+        return cls(**{n: real_number(f"gain {n!r}", values[n]) for n in names})

@@ -8,13 +8,13 @@ as -7159/(s + 23) (eq. 14), so its loop-2 gains carry the opposite sign to ours:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
 from .._jit import jit
 from ..dynamics import linearize
 from ..params import RobotParams
+from ..validation import positive
 from .backstepping import KINEMATIC_BOUNDS
 from .gains import Gains
 
@@ -72,9 +72,8 @@ def design_pid(
     kp1 = 2/103, ki1 = 1.5625/103, kp2 = -(23.3 - 2)/7159 and ki2 = 1.5625/7159: the open-loop
     pole of loop 2 at -23.3 is faster than the target, so its proportional gain is negative.
     """
-    for name, value in (("settling_time", settling_time), ("damping", damping)):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    positive("settling_time", settling_time, "s")
+    positive("damping", damping)
     if damping >= 1:
         raise ValueError(f"damping must be < 1 for complex poles, got {damping!r}")
     A, B = linearize(params, v=v, omega=0.0)

@@ -14,7 +14,6 @@ an episode's undiscounted return is ``-cost_from_metrics(info["metrics"])``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,6 +26,7 @@ from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
+from ..validation import finite_vector, one_of, positive, whole_steps
 from .observation import (
     DecisionSettings,
     Episodes,
@@ -42,14 +42,6 @@ DEFAULT_TORQUE_LIMIT = 1.0  # N m per wheel, torque mode
 DEFAULT_CONTROL_PERIOD = 0.01  # s, torque mode
 DEFAULT_DECISION_PERIOD = 0.1  # s, gains mode
 DEFAULT_MAX_POSITION_ERROR = 50.0  # m
-
-
-def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name} must be a number > 0, got {value!r}")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -95,35 +87,32 @@ def make_config(
     cost_weights: CostWeights | None,
 ) -> EnvConfig:
     """Check the constructor arguments, naming the bad one; fill in the mode's defaults."""
-    if controller not in MODES:
-        raise ValueError(f"unknown controller {controller!r}; allowed: {', '.join(MODES)}")
+    one_of("controller", controller, MODES)
     gains_mode = controller != "torque"
     dt = validate_dt(dt)
     if gains_mode:
         if control_period is not None:
             raise ValueError("control_period is for controller='torque'; use decision_period")
-        name, period = "decision_period", decision_period or DEFAULT_DECISION_PERIOD
+        name = "decision_period"
+        period = DEFAULT_DECISION_PERIOD if decision_period is None else decision_period
         limit = None if torque_limit == "default" else torque_limit
     else:
         if decision_period is not None:
             raise ValueError("decision_period is for the gains mode; use control_period")
-        name, period = "control_period", control_period or DEFAULT_CONTROL_PERIOD
+        name = "control_period"
+        period = DEFAULT_CONTROL_PERIOD if control_period is None else control_period
         limit = DEFAULT_TORQUE_LIMIT if torque_limit == "default" else torque_limit
         if limit is None:
             raise ValueError("torque mode needs a finite torque_limit (it scales the action)")
     validate_torque_limit(limit)
-    period = _positive(name, period)
-    n_sub = round(period / dt)
-    if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:
-        raise ValueError(
-            f"{name} {period!r} s is not a whole number of physics steps dt = {dt!r} s"
-        )
-    noise = np.zeros(3) if initial_posture_noise is None else np.asarray(initial_posture_noise)
-    if noise.shape != (3,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-        raise ValueError(
-            "initial_posture_noise must be 3 finite half-widths >= 0 (x [m], y [m], theta [rad]), "
-            f"got {initial_posture_noise!r}"
-        )
+    period = positive(name, period, "s")
+    n_sub = whole_steps(name, period, dt)
+    noise = np.zeros(3)
+    if initial_posture_noise is not None:
+        what = "half-widths >= 0 (x [m], y [m], theta [rad])"
+        noise = finite_vector("initial_posture_noise", initial_posture_noise, 3, what)
+        if np.any(noise < 0):
+            raise ValueError(f"initial_posture_noise must be 3 finite {what}, got {noise!r}")
     weights = CostWeights() if cost_weights is None else cost_weights
     if not isinstance(weights, CostWeights):
         raise ValueError(f"cost_weights must be a CostWeights, got {cost_weights!r}")
@@ -133,8 +122,8 @@ def make_config(
         period=period,
         dt=dt,
         n_sub=n_sub,
-        max_position_error=_positive("max_position_error", max_position_error),
-        posture_noise=noise.astype(float),
+        max_position_error=positive("max_position_error", max_position_error, "m"),
+        posture_noise=noise,
         weights=weights,
     )
 
@@ -146,12 +135,7 @@ def start_posture(
     scenario's, perturbed by a uniform draw in [-noise, noise] from ``rng`` when noise is set
     (``rng`` is not drawn from otherwise)."""
     if override is not None:
-        posture = np.asarray(override, dtype=float)
-        if posture.shape != (3,) or not np.all(np.isfinite(posture)):
-            raise ValueError(
-                f"options['initial_posture'] must be 3 finite numbers (x, y, theta), got {override!r}"
-            )
-        return posture
+        return finite_vector("options['initial_posture']", override, 3, "numbers (x, y, theta)")
     posture = np.asarray(scenario.initial_posture, dtype=float)
     if np.any(noise > 0):
         posture = posture + rng.uniform(-noise, noise)
@@ -262,8 +246,8 @@ class RobotBatch:
         """Start new episodes for ``members`` (an index array or slice) at ``postures`` (m, 3)
         with the scenarios' initial velocities; the gains in force become the box centre."""
         ms = self.member_state
-        ms.state[members, :3] = postures
-        ms.state[members, 3:] = self.batch.state0[members, 3:]
+        ms.state[members, kernel.POSTURE] = postures
+        ms.state[members, kernel.VELOCITY] = self.batch.state0[members, kernel.VELOCITY]
         ms.memory[members] = 0.0
         ms.acc[members] = kernel.new_accumulators(1)
         ms.k0[members] = 0

@@ -24,6 +24,7 @@ from ..kernel import (
     KINEMATIC_GAIN,
     N_COLUMNS,
     TORQUE,
+    WHEEL,
     advance_member,
     finalize_metrics,
     load_state,
@@ -119,8 +120,9 @@ def _open_windows(m, ms, ep, horizon, settings, actions):
             ep.decision[i] = 0
             continue
         if m.controller == TORQUE:
-            ms.ext_tau[i, 0] = settings.torque_scale * min(max(actions[i, 0], -1.0), 1.0)
-            ms.ext_tau[i, 1] = settings.torque_scale * min(max(actions[i, 1], -1.0), 1.0)
+            for wheel in range(len(WHEEL)):  # torque-mode actions are in WHEEL order
+                a = min(max(actions[i, wheel], -1.0), 1.0)
+                ms.ext_tau[i, wheel] = settings.torque_scale * a
         start = ep.decision[i] * settings.n_sub
         end = start + settings.n_sub
         ms.k0[i] = start if start < n_steps else n_steps + 1

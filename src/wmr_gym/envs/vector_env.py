@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..cost import CostWeights
+from ..kernel import POSITION, POSTURE
 from ..metrics import metrics_to_dict
 from ..params import COEF
 from ..scenarios import Scenario
@@ -209,7 +210,7 @@ class WMRVectorEnv(VectorEnv):
         self._started = True
         if self.render_mode is not None:
             self._trail = np.zeros((self.num_envs, r.n_decisions + 1, 2))
-            self._trail[:, 0] = r.state[:, :2]
+            self._trail[:, 0] = r.state[:, POSITION]
             self._trail_len[:] = 1
         return r.obs.copy(), self._info(np.zeros(self.num_envs, dtype=np.bool_))
 
@@ -234,7 +235,7 @@ class WMRVectorEnv(VectorEnv):
                     [start_posture(self.scenarios[i], self._rngs[i], noise) for i in members]
                 )
             else:  # no draw: the scenarios' postures
-                postures = r.batch.state0[members, :3]
+                postures = r.batch.state0[members, POSTURE]
             r.reset_members(members, postures)
         ended = r.step(actions, active)
         ep = r.episodes
@@ -256,7 +257,7 @@ class WMRVectorEnv(VectorEnv):
             if any_restart:
                 self._trail_len[restart] = 0
             rows_index = np.arange(self.num_envs)
-            self._trail[rows_index, self._trail_len] = r.state[:, :2]
+            self._trail[rows_index, self._trail_len] = r.state[:, POSITION]
             self._trail_len += 1
         return r.obs.copy(), rewards, terminated, truncated, info
 

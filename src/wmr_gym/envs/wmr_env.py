@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import logger, spaces
 
 from ..cost import CostWeights
+from ..kernel import POSITION
 from ..metrics import metrics_to_dict
 from ..params import COEF
 from ..scenarios import Scenario, get_scenario
@@ -251,7 +252,7 @@ class WMREnv(gym.Env):
             info["gains"] = r.gains_dict(0)
         if self.render_mode is not None:
             self._trail = np.zeros((r.n_decisions + 1, 2))
-            self._trail[0] = r.state[0, :2]
+            self._trail[0] = r.state[0, POSITION]
             self._trail_len = 1
             if self.render_mode == "human":
                 self.render()
@@ -276,7 +277,7 @@ class WMREnv(gym.Env):
             info["metrics"] = metrics_to_dict(ep.metrics[0])
             self._ended = True
         if self.render_mode is not None:
-            self._trail[self._trail_len] = r.state[0, :2]
+            self._trail[self._trail_len] = r.state[0, POSITION]
             self._trail_len += 1
             if self.render_mode == "human":
                 self.render()
