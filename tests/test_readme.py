@@ -1,20 +1,139 @@
-"""The README's Python examples run as written, and .ci/run runs the README's test command."""
+"""The README's Python examples do what the README says they do, and .ci/run runs the README's test
+command.
+
+Each ```python block is executed into a namespace as written; a checker per block then asserts the
+README's claims about the names it defined (comments such as ``# eq. (12)`` and ``# == ...``, shapes,
+and the numbers the README's prose quotes for the same runs).
+"""
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
+
+import wmr_gym
+from wmr_gym.envs import WMRVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 SNIPPETS = re.findall(r"```python\n(.*?)```", README, re.S)
 
+# The metric names the README lists (section "Library").
+README_METRICS = {
+    "settling_time_velocity",
+    "settling_time_tracking",
+    "peak_torque",
+    "itae_position",
+    "iae_position",
+    "itae_heading",
+    "iae_heading",
+    "energy",
+    "final_position_error",
+    "final_heading_error",
+    "diverged",
+}
 
-@pytest.mark.parametrize("snippet", SNIPPETS, ids=[f"snippet{i}" for i in range(len(SNIPPETS))])
-def test_readme_python_example_runs(snippet):
-    exec(compile(snippet, "README.md", "exec"), {})
+
+def run_snippet(index: int) -> dict:
+    namespace: dict = {"__name__": f"readme_snippet_{index}"}
+    exec(compile(SNIPPETS[index], f"README.md python block {index}", "exec"), namespace)
+    return namespace
+
+
+def check_library_example(ns: dict, printed: str, made: list) -> None:
+    # A, B = linearize(params, v=1.4, omega=0.0)  # eq. (12): the paper's printed numbers
+    np.testing.assert_allclose(ns["A"], [[0.0, 0.0], [0.0, -23.3]], atol=0.05)
+    np.testing.assert_allclose(ns["B"], [[103.0, 103.0], [7159.0, -7159.0]], rtol=1e-3)
+    # design_pid(...)  # eq. (15)-(16), in the README's sign convention
+    pid = ns["pid"]
+    assert pid.kp1 == pytest.approx(2 / 103, rel=2e-3)
+    assert pid.ki1 == pytest.approx(1.5625 / 103, rel=2e-3)
+    assert pid.kp2 == pytest.approx(-(23.3 - 2) / 7159, rel=2e-3)
+    assert pid.ki2 == pytest.approx(1.5625 / 7159, rel=2e-3)
+    assert pid.kd1 == pid.kd2 == 0.0
+    # traj: paper-origin is 20 s, simulated at dt = 1 ms with unbounded torque
+    traj = ns["traj"]
+    assert traj.scenario == "paper-origin" and traj.controller == "backstepping"
+    assert traj.n_steps == 20_000 and traj.data.shape[0] == 20_001 and not traj.diverged
+    # print(traj.metrics)  # == wmr_gym.compute_metrics(traj)
+    assert printed.strip() == str(wmr_gym.compute_metrics(traj))
+    # README "Results": backstepping's velocity errors settle in about 0.07 s, peak torque 1.39 N m
+    assert traj.metrics["settling_time_velocity"] == pytest.approx(0.07, abs=0.01)
+    assert traj.metrics["peak_torque"] == pytest.approx(1.39, abs=0.005)
+    # gains: (P, 9) in field order, the paper's hand-tuned PID in the README's sign convention
+    gains = ns["gains"]
+    assert gains.shape == (8, 9)
+    paper = [45.0, 20.0, 50.0, 0.7596, 1.165, 0.0, 2.613e-5, 1.603e-3, 0.0]
+    np.testing.assert_allclose(gains, np.tile(paper, (8, 1)), rtol=1e-12)
+    # batch = rollout(...)  # {metric: (8,)}
+    batch = ns["batch"]
+    assert set(batch) == README_METRICS
+    assert all(np.shape(v) == (8,) for v in batch.values())
+    for values in batch.values():  # eight copies of the same gains: eight equal runs
+        assert np.all(values == values[0])
+    assert np.all(batch["peak_torque"] <= 0.3)
+    # README "Results": the paper's hand-tuned PID never settles (20 s horizon)
+    np.testing.assert_array_equal(batch["settling_time_tracking"], 20.0)
+
+
+def check_environment_example(ns: dict, printed: str, made: list) -> None:
+    torque, gains_env = made
+    assert torque.spec.id == "wmr_gym/WMRTorque-v0"
+    assert torque.unwrapped.scenario.name == "circle"
+    assert torque.unwrapped.config.torque_limit == 1.0
+    assert torque.action_space.shape == (2,) and torque.observation_space.shape == (8,)
+    env = ns["env"]
+    assert env is gains_env and env.spec.id == "wmr_gym/WMRGains-v0"
+    assert env.unwrapped.scenario.name == "paper-offset"
+    assert env.action_space.shape == (9,) and env.observation_space.shape == (10,)
+    # reset(options={"initial_posture": (1.0, -1.0, 0.3)}): the robot starts there, at rest
+    np.testing.assert_array_equal(env.unwrapped.state, [1.0, -1.0, 0.3, 0.0, 0.0])
+    obs = ns["obs"]
+    assert obs.dtype == np.float32 and obs.shape == (10,)
+    # e1, e2, sin e3, cos e3, v, omega, v_r, omega_r, z1, z2 against the 45 deg line from the
+    # origin at 1.4 m/s, computed here, with the gains in force at reset (the box centre)
+    x, y, th = 1.0, -1.0, 0.3
+    e1 = math.cos(th) * (0.0 - x) + math.sin(th) * (0.0 - y)
+    e2 = -math.sin(th) * (0.0 - x) + math.cos(th) * (0.0 - y)
+    e3 = math.pi / 4 - th
+    k1, k2, k3 = np.sqrt(np.prod(wmr_gym.PIDGains.bounds()[:3], axis=1))
+    z1 = 1.4 * math.cos(e3) + k1 * e1
+    z2 = k2 * 1.4 * e2 + k3 * 1.4 * math.sin(e3)
+    expected = [e1, e2, math.sin(e3), math.cos(e3), 0.0, 0.0, 1.4, 0.0, z1, z2]
+    np.testing.assert_allclose(obs, expected, rtol=1e-6, atol=1e-6)
+    assert list(ns["info"]["gains"]) == list(wmr_gym.PIDGains.names())
+    vec = ns["vec"]
+    assert isinstance(vec, WMRVectorEnv) and vec.num_envs == 256
+    assert vec.observation_space.shape == (256, 10) and vec.action_space.shape == (256, 5)
+    for e in (*made, vec):
+        e.close()
+
+
+CHECKS = [check_library_example, check_environment_example]
+
+
+def test_every_readme_python_example_has_a_checker():
+    assert len(SNIPPETS) == len(CHECKS)
+
+
+@pytest.mark.parametrize("index", range(len(CHECKS)), ids=[c.__name__ for c in CHECKS])
+def test_readme_python_example_does_what_the_readme_says(index, capsys, monkeypatch):
+    made = []
+    make = gym.make
+
+    def recording_make(*args, **kwargs):
+        env = make(*args, **kwargs)
+        made.append(env)
+        return env
+
+    monkeypatch.setattr(gym, "make", recording_make)
+    ns = run_snippet(index)
+    CHECKS[index](ns, capsys.readouterr().out, made)
 
 
 def test_ci_runs_the_readme_test_command_verbatim():
