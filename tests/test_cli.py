@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -21,22 +22,34 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def test_evaluate_json_matches_simulate_and_writes_trajectory(tmp_path, capsys):
+def test_evaluate_json_is_the_design_pid_run_and_its_csv_reproduces_the_metrics(tmp_path, capsys):
     csv = tmp_path / "traj.csv"
     rc = main(["evaluate", "--controller", "pid", "--gains", "design", "--scenario", "circle",
                "--torque-limit", "0.5", "--save-trajectory", str(csv), "--json"])  # fmt: skip
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) == {"controller", "scenario", "gains", "metrics"}
-    expected = wmr_gym.simulate("circle", "pid", wmr_gym.design_pid(wmr_gym.RobotParams.paper()),
-                                torque_limit=0.5)  # fmt: skip
-    assert doc["gains"] == expected.gains
-    assert doc["metrics"] == pytest.approx(expected.metrics, rel=1e-12)
+    assert (doc["controller"], doc["scenario"]) == ("pid", "circle")
+    # --gains design is eq. (15)-(16) in the README's sign convention
+    expected_gains = {"k1": 45.0, "k2": 20.0, "k3": 50.0, "kp1": 2 / 103, "ki1": 1.5625 / 103,
+                      "kd1": 0.0, "kp2": -(23.33 - 2) / 7159, "ki2": 1.5625 / 7159, "kd2": 0.0}  # fmt: skip
+    assert doc["gains"] == pytest.approx(expected_gains, rel=1e-3)
     assert csv.read_text().splitlines()[0] == HEADER
     data = np.loadtxt(csv, delimiter=",", skiprows=1)
-    assert data.shape == expected.data.shape
-    # row k holds the torque applied over [t_k, t_k + dt): it respects the limit
-    assert np.abs(data[:, 6:8]).max() <= 0.5
+    assert data.shape == (20_001, len(HEADER.split(",")))  # circle: 20 s at dt = 1 ms
+    col = {name: data[:, i] for i, name in enumerate(HEADER.split(","))}
+    np.testing.assert_allclose(col["t"], np.arange(20_001) * 1e-3, rtol=1e-12, atol=1e-12)
+    # the JSON metrics are the metric definitions applied to the CSV's samples
+    m = doc["metrics"]
+    e_p, e_h, t = np.hypot(col["e1"], col["e2"]), np.abs(col["e3"]), col["t"]
+    assert m["itae_position"] == pytest.approx(np.trapezoid(t * e_p, t), rel=1e-9)
+    assert m["iae_heading"] == pytest.approx(np.trapezoid(e_h, t), rel=1e-9)
+    held = (col["tau_r"] ** 2 + col["tau_l"] ** 2)[:-1]  # the last sample's torque is not applied
+    assert m["energy"] == pytest.approx(np.sum(held) * 1e-3, rel=1e-9)
+    assert m["final_position_error"] == pytest.approx(e_p[-1], rel=1e-9)
+    # row k holds the torque applied over [t_k, t_k + dt): the 0.5 N m limit is reached, not passed
+    assert np.abs(data[:, 6:8]).max() == m["peak_torque"] == 0.5
+    assert not m["diverged"]
 
 
 def test_evaluate_reads_a_gains_file(tmp_path, capsys):
@@ -53,13 +66,14 @@ def test_evaluate_reads_a_gains_file(tmp_path, capsys):
 @pytest.mark.parametrize(
     "content, fragment",
     [
-        ("{not json", "not valid JSON"),
-        ('{"controller": "backstepping", "gains": {"k1": 1}}', "missing"),
+        ("{not json", "is not valid JSON: Expecting property name"),
+        ('{"controller": "backstepping", "gains": {"k1": 1}}',
+         "missing backstepping gain(s): k2, k3, k4, k5"),
         ('{"controller": "backstepping", "gains": {"k1": 1, "k2": 1, "k3": 1, "k4": 1, '
-         '"k5": 1, "k9": 2}}', "unknown"),
+         '"k5": 1, "k9": 2}}', "unknown backstepping gain(s) k9"),
         ('{"controller": "backstepping", "gains": {"k1": NaN, "k2": 1, "k3": 1, "k4": 1, '
-         '"k5": 1}}', "finite"),
-        ('{"controller": "pid", "gains": {}}', "is for controller"),
+         '"k5": 1}}', "gain 'k1' of backstepping must be a finite number, got nan"),
+        ('{"controller": "pid", "gains": {}}', "is for controller 'pid', not 'backstepping'"),
     ],
 )  # fmt: skip
 def test_bad_gains_file_is_one_line_and_status_2(tmp_path, capsys, content, fragment):
@@ -68,20 +82,24 @@ def test_bad_gains_file_is_one_line_and_status_2(tmp_path, capsys, content, frag
     assert main(["evaluate", "--controller", "backstepping", "--gains", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and fragment in err
+    assert str(path) in err
 
 
 @pytest.mark.parametrize(
     "args, fragment",
     [
-        (["--controller", "lqr"], "lqr"),
-        (["--controller", "pid", "--scenario", "moon"], "moon"),
-        (["--controller", "pid", "--dt", "-0.001"], "--dt"),
-        (["--controller", "pid", "--dt", "nan"], "--dt"),
-        (["--controller", "pid", "--dt", "0.003"], "whole number"),
-        (["--controller", "pid", "--torque-limit", "0"], "--torque-limit"),
-        (["--controller", "backstepping", "--gains", "design"], "design"),
+        (["--controller", "lqr"], "--controller: invalid choice: 'lqr'"),
+        (["--controller", "pid", "--scenario", "moon"], "--scenario: invalid choice: 'moon'"),
+        (["--controller", "pid", "--dt", "-0.001"], "--dt must be finite and > 0, got '-0.001'"),
+        (["--controller", "pid", "--dt", "nan"], "--dt must be finite and > 0, got 'nan'"),
+        (["--controller", "pid", "--dt", "0.003"],
+         "duration 20.0 s is not a whole number of steps of dt = 0.003 s"),
+        (["--controller", "pid", "--torque-limit", "0"],
+         "--torque-limit must be finite and > 0, got '0'"),
+        (["--controller", "backstepping", "--gains", "design"],
+         "--gains design is the pole-placement PID"),
     ],
-)
+)  # fmt: skip
 def test_bad_arguments_are_one_line_and_status_2(tmp_path, capsys, args, fragment):
     out = tmp_path / "t.csv"
     assert main(["evaluate", *args, "--save-trajectory", str(out)]) == 2
@@ -93,12 +111,49 @@ def test_bad_arguments_are_one_line_and_status_2(tmp_path, capsys, args, fragmen
 def test_module_entry_point_reports_errors_with_status_2():
     proc = run_cli("evaluate", "--controller", "nope")
     assert proc.returncode == 2
-    assert len(proc.stderr.strip().splitlines()) == 1
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--controller: invalid choice: 'nope'" in lines[0]
 
 
-def test_perf_json_reports_every_figure(capsys):
+def test_perf_rejects_zero_repeats_with_status_2(capsys):
+    assert main(["perf", "--repeats", "0"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.strip() == "error: --repeats must be >= 1, got 0"
+
+
+PERF_KEYS = {"rollout_robot_steps_per_s", "simulate_paper_origin_s", "simulate_steps", "envs"}
+PERF_ENV_KEYS = {
+    "cartpole_step_us",
+    "wmr_torque_step_us",
+    "step_ratio",
+    "step_ratio_target",
+    "physics_steps_per_env_step",
+    "vector_num_envs",
+    "vector_env_steps_per_s",
+    "vector_physics_steps_per_s",
+    "vector_target_env_steps_per_s",
+}
+
+
+@pytest.mark.slow  # 2-6 s of timed loops (CartPole and WMRTorque 40,000 steps each, 256 envs)
+def test_perf_json_reports_every_figure_as_a_finite_positive_number(capsys):
     assert main(["perf", "--json", "--repeats", "1"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc["rollout_robot_steps_per_s"]) == {"1", "16", "256"}
-    assert all(v > 0 for v in doc["rollout_robot_steps_per_s"].values())
-    assert doc["simulate_paper_origin_s"] > 0
+    assert set(doc) == PERF_KEYS and set(doc["envs"]) == PERF_ENV_KEYS
+    rates = doc["rollout_robot_steps_per_s"]
+    assert set(rates) == {"1", "16", "256"}
+    numbers = [*rates.values(), doc["simulate_paper_origin_s"], *doc["envs"].values()]
+    assert all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in numbers)
+    # what the figures are about, from the README: paper-origin is 20 s at dt = 1 ms; an env step
+    # is 10 physics steps of 1 ms; the vector env runs 256 envs; the README's targets
+    assert doc["simulate_steps"] == 20_000
+    envs = doc["envs"]
+    assert envs["physics_steps_per_env_step"] == 10 and envs["vector_num_envs"] == 256
+    assert envs["step_ratio_target"] == 1.5 and envs["vector_target_env_steps_per_s"] == 1e6
+    assert envs["step_ratio"] == pytest.approx(
+        envs["wmr_torque_step_us"] / envs["cartpole_step_us"], rel=1e-12
+    )
+    assert envs["vector_physics_steps_per_s"] == pytest.approx(
+        10 * envs["vector_env_steps_per_s"], rel=1e-12
+    )
