@@ -3,6 +3,7 @@ cost, the native vector env against single envs, input checks, wrappers and rend
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import warnings
@@ -13,9 +14,18 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers import RecordEpisodeStatistics, TimeLimit
+from scipy.integrate import solve_ivp
 
 import wmr_gym
-from wmr_gym import BacksteppingGains, CostWeights, PIDGains, cost_from_metrics, rollout, simulate
+from wmr_gym import (
+    BacksteppingGains,
+    CostWeights,
+    PIDGains,
+    RobotParams,
+    cost_from_metrics,
+    rollout,
+    simulate,
+)
 from wmr_gym.envs import ENV_IDS, GAINS_ID, TORQUE_ID, WMREnv, WMRVectorEnv
 from wmr_gym.kernel import METRIC_NAMES, TRAJECTORY_COLUMNS
 
@@ -194,11 +204,42 @@ def test_torque_mode_holds_the_scaled_torque_for_the_whole_episode():
     assert rewards.sum() == pytest.approx(-cost_from_metrics(metrics), rel=1e-9)
 
 
-def test_torque_mode_right_wheel_harder_turns_left():
-    env = WMREnv("torque")
+def design_rhs(p: RobotParams, tau_r: float, tau_l: float):
+    """DESIGN.md section 1 written out from the RobotParams fields, torques held."""
+    m, inertia, r, L, a = p.mass, p.inertia, p.wheel_radius, p.track_width, p.com_offset
+    j = m * a * a + inertia
+
+    def rhs(t, s):
+        x, y, th, v, w = s
+        return [
+            v * math.cos(th) - a * w * math.sin(th),
+            v * math.sin(th) + a * w * math.cos(th),
+            w,
+            a * w * w + (tau_r + tau_l) / (m * r),
+            -(m * a / j) * v * w + L * (tau_r - tau_l) / (2 * r * j),
+        ]
+
+    return rhs
+
+
+def test_torque_mode_step_is_the_model_under_the_scaled_held_torques():
+    """Action (0.2, -0.2) with torque_limit 0.5 N m holds (0.1, -0.1) N m for 10 ms: the right wheel
+    pushes harder, so the robot turns counter-clockwise, as a second integrator of eq. (9) says."""
+    env = WMREnv("torque", torque_limit=0.5)
     env.reset(seed=0)
+    start = env.state
     obs = env.step(np.array([0.2, -0.2], np.float32))[0]
-    assert obs[5] > 0.0  # omega: counter-clockwise
+    sol = solve_ivp(
+        design_rhs(RobotParams.paper(), 0.1, -0.1),
+        (0.0, 0.01),
+        start,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+    )
+    np.testing.assert_allclose(env.state, sol.y[:, -1], rtol=1e-7, atol=1e-10)
+    assert env.state[4] > 10.0 and obs[5] == np.float32(env.state[4])  # omega: counter-clockwise
+    assert env.time == pytest.approx(0.01)
 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), ENV_CASES)
@@ -224,7 +265,8 @@ def test_non_finite_action_raises_value_error(env_id, kwargs, bad):
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, np.float32)
     action[-1] = bad
-    with pytest.raises(ValueError, match="action must be finite"):
+    index = action.size - 1
+    with pytest.raises(ValueError, match=rf"action must be finite; got {bad} at index {index}$"):
         env.step(action)
     # nothing was advanced: the episode goes on from where it was
     obs, *_ = env.step(np.zeros_like(action))
@@ -235,35 +277,50 @@ def test_non_finite_action_raises_value_error(env_id, kwargs, bad):
 
 def test_wrong_action_shape_and_stepping_an_ended_episode_raise():
     env = WMREnv("torque")
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(RuntimeError, match=r"never started\); call reset\(\)"):
         env.step(np.zeros(2))
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match=r"action must have shape \(2,\), got \(3,\)"):
         env.step(np.zeros(3))
     lost = WMREnv("torque", "paper-offset", max_position_error=1.0)
     lost.reset(seed=0)
     assert lost.step(np.zeros(2))[2]
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(RuntimeError, match=r"the episode has ended .*; call reset\(\)"):
         lost.step(np.zeros(2))
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    ("kwargs", "message"),
     [
-        {"controller": "lqr"},
-        {"controller": "torque", "torque_limit": None},
-        {"controller": "torque", "torque_limit": -1.0},
-        {"controller": "torque", "control_period": 0.0105},
-        {"controller": "torque", "decision_period": 0.1},
-        {"controller": "pid", "control_period": 0.01},
-        {"controller": "pid", "max_position_error": 0.0},
-        {"controller": "pid", "initial_posture_noise": (0.1, -0.1, 0.0)},
-        {"controller": "torque", "scenario": "nowhere"},
-        {"controller": "torque", "render_mode": "ascii"},
+        ({"controller": "lqr"}, r"unknown controller 'lqr'; allowed: torque, backstepping, pid"),
+        (
+            {"controller": "torque", "torque_limit": None},
+            r"torque mode needs a finite torque_limit",
+        ),
+        ({"controller": "torque", "torque_limit": -1.0}, r"torque_limit .*, got -1\.0"),
+        (
+            {"controller": "torque", "control_period": 0.0105},
+            r"control_period 0\.0105 s is not a whole number of physics steps dt = 0\.001 s",
+        ),
+        (
+            {"controller": "torque", "decision_period": 0.1},
+            r"decision_period is for the gains mode",
+        ),
+        (
+            {"controller": "pid", "control_period": 0.01},
+            r"control_period is for controller='torque'",
+        ),
+        ({"controller": "pid", "max_position_error": 0.0}, r"max_position_error .*, got 0\.0"),
+        (
+            {"controller": "pid", "initial_posture_noise": (0.1, -0.1, 0.0)},
+            r"initial_posture_noise must be .* >= 0 .*, got \(0\.1, -0\.1, 0\.0\)",
+        ),
+        ({"controller": "torque", "scenario": "nowhere"}, r"unknown scenario 'nowhere'"),
+        ({"controller": "torque", "render_mode": "ascii"}, r"render_mode .*, got 'ascii'"),
     ],
 )
-def test_bad_constructor_arguments_raise_value_error(kwargs):
-    with pytest.raises(ValueError):
+def test_bad_constructor_arguments_raise_value_error_naming_them(kwargs, message):
+    with pytest.raises(ValueError, match=message):
         WMREnv(**kwargs)
 
 
@@ -292,9 +349,9 @@ def test_reset_options_set_the_scenario_and_a_one_off_initial_posture():
     env.reset(seed=0)
     assert env.scenario.name == "circle"
     np.testing.assert_array_equal(env.state[:3], wmr_gym.get_scenario("circle").initial_posture)
-    with pytest.raises(ValueError, match="unknown reset option"):
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) posture; allowed: scenario"):
         env.reset(options={"posture": (0, 0, 0)})
-    with pytest.raises(ValueError, match="initial_posture"):
+    with pytest.raises(ValueError, match=r"initial_posture.*\(0\.0, nan, 0\.0\)"):
         env.reset(options={"initial_posture": (0.0, np.nan, 0.0)})
     short = wmr_gym.get_scenario("sinusoid", duration=1.0)
     env.reset(options={"scenario": short})
@@ -382,9 +439,9 @@ def test_vector_env_rejects_non_finite_actions_and_bad_shapes():
     envs.reset(seed=0)
     actions = np.zeros((2, 2))
     actions[1, 0] = np.nan
-    with pytest.raises(ValueError, match="finite.*environment 1"):
+    with pytest.raises(ValueError, match=r"finite; got nan at index 0 of environment 1"):
         envs.step(actions)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match=r"shape \(2, 2\), got \(3, 2\)"):
         envs.step(np.zeros((3, 2)))
 
 
@@ -404,20 +461,141 @@ def test_record_episode_statistics_and_time_limit_wrappers():
     assert "metrics" not in info  # the horizon is not reached
 
 
-def test_render_rgb_array_returns_a_frame():
-    env = gym.make(GAINS_ID, render_mode="rgb_array")
-    env.reset(seed=0)
-    for _ in range(5):
-        env.step(np.zeros(5, np.float32))
+BODY_RGB = (255, 127, 14)  # the body's fill, matplotlib's tab:orange
+REFERENCE_RGB = (140, 140, 140)  # the reference path, grey 0.55
+
+
+def pixels_of(frame, rgb, tol):
+    """(rows, cols) of the pixels within ``tol`` of colour ``rgb`` on every channel."""
+    return np.nonzero(np.abs(frame.astype(int) - np.array(rgb)).max(axis=2) < tol)
+
+
+def fit_circle(rows, cols):
+    """(centre col, centre row, radius) [pixels] of the circle through most of the points
+    (algebraic fit, refitted without the points more than 4 pixels off it)."""
+    rows, cols = rows.astype(float), cols.astype(float)
+    for _ in range(3):
+        A = np.column_stack([cols, rows, np.ones_like(cols)])
+        (p, q, c), *_ = np.linalg.lstsq(A, cols**2 + rows**2, rcond=None)
+        cc, rc = p / 2, q / 2
+        radius = math.sqrt(c + cc**2 + rc**2)
+        keep = np.abs(np.hypot(cols - cc, rows - rc) - radius) < 4
+        rows, cols = rows[keep], cols[keep]
+    return cc, rc, radius
+
+
+def rendered_frame(env, posture):
+    env.reset(seed=0, options={"initial_posture": posture})
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.std() > 0
+    assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
+    return frame
+
+
+def body_centre(frame):
+    rows, cols = pixels_of(frame, BODY_RGB, 40)
+    assert rows.size > 100  # the body is drawn, not a speck
+    return np.array([cols.mean(), rows.mean()])
+
+
+def test_render_draws_the_robot_where_it_is_on_the_reference():
+    """Frames of the circle scenario (radius 2 m about the origin) with the robot placed at known
+    postures inside it, so that the view stays the same: the drawn body moves with the state, at
+    one scale in x and y (rows grow downwards), and sits where the state is relative to the drawn
+    reference circle."""
+    env = gym.make(TORQUE_ID, scenario="circle", render_mode="rgb_array")
+    postures = [(-1.0, 0.5, 0.0), (1.0, 0.5, 0.0), (1.0, -0.5, 0.0)]
+    frames = [rendered_frame(env, p) for p in postures]
+    assert not np.array_equal(frames[0], frames[1])
+    c = [body_centre(f) for f in frames]
+    # +2 m in x: to the right only; then -1 m in y: downwards only
+    per_metre_x = (c[1][0] - c[0][0]) / 2.0
+    per_metre_y = (c[2][1] - c[1][1]) / 1.0
+    assert abs(c[1][1] - c[0][1]) < 1.0 and abs(c[2][0] - c[1][0]) < 1.0
+    assert 40 < per_metre_x < 200
+    assert per_metre_y == pytest.approx(per_metre_x, rel=0.02)
+    # against the reference drawn in the same frame
+    for posture, frame, centre in zip(postures, frames, c, strict=True):
+        col0, row0, radius = fit_circle(*pixels_of(frame, REFERENCE_RGB, 25))
+        assert radius / 2.0 == pytest.approx(per_metre_x, rel=0.1)
+        drawn = np.array([(centre[0] - col0), (row0 - centre[1])]) / per_metre_x
+        np.testing.assert_allclose(drawn, posture[:2], atol=0.15)
+    # a quarter turn turns the body: along +x it is longer than wide, along +y the other way
+    turned = rendered_frame(env, (1.0, -0.5, math.pi / 2))
+    rows_x, cols_x = np.ptp(pixels_of(frames[2], BODY_RGB, 40), axis=1)
+    rows_y, cols_y = np.ptp(pixels_of(turned, BODY_RGB, 40), axis=1)
+    assert cols_x > rows_x and rows_y > cols_y
+    assert abs(rows_y - cols_x) <= 1 and abs(cols_y - rows_x) <= 1
     env.close()
-    envs = WMRVectorEnv(2, "torque", render_mode="rgb_array")
-    envs.reset(seed=0)
-    envs.step(np.zeros((2, 2)))
+
+
+def test_vector_render_returns_one_frame_per_member_drawn_like_the_single_env():
+    postures = np.array([[-1.0, 0.5, 0.0], [1.0, -0.5, 0.0]])
+    envs = WMRVectorEnv(2, "torque", scenario="circle", render_mode="rgb_array")
+    envs.reset(seed=0, options={"initial_posture": postures})
     frames = envs.render()
-    assert len(frames) == 2 and all(f.shape == frame.shape for f in frames)
+    assert isinstance(frames, tuple) and len(frames) == 2
+    assert all(f.shape == (480, 480, 3) and f.dtype == np.uint8 for f in frames)
+    single = gym.make(TORQUE_ID, scenario="circle", render_mode="rgb_array")
+    for frame, posture in zip(frames, postures, strict=True):
+        np.testing.assert_allclose(
+            body_centre(frame), body_centre(rendered_frame(single, posture)), atol=0.5
+        )
+    assert not np.array_equal(frames[0], frames[1])
+    single.close()
+    envs.close()
+
+
+def test_vector_env_rejects_scenarios_of_different_durations_naming_them():
+    """The docstring: a sequence of scenarios must share one duration (one horizon per batch)."""
+    short = wmr_gym.get_scenario("circle", duration=1.0)
+    long = wmr_gym.get_scenario("sinusoid", duration=2.0)
+    message = r"one duration, got \[1\.0, 2\.0\]"
+    with pytest.raises(ValueError, match=message):
+        WMRVectorEnv(2, "torque", scenario=[short, long])
+    with pytest.raises(ValueError, match=message):
+        gym.make_vec(
+            TORQUE_ID, num_envs=2, vectorization_mode="vector_entry_point", scenario=[short, long]
+        )
+    envs = WMRVectorEnv(2, "torque", scenario=[short, short])
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        envs.reset(options={"scenario": [long, short]})
+    # the rejected reset changed nothing: the members still run their 1 s scenarios
+    assert envs.scenarios == [short, short]
+    envs.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, _ = envs.step(np.zeros((2, 2)))
+        steps += 1
+        if np.all(terminated | truncated):
+            break
+    assert steps == 100  # 1 s at the 10 ms control period
+    envs.close()
+
+
+def test_vector_env_members_on_different_scenarios_of_one_duration_follow_their_single_envs():
+    scenarios = [
+        wmr_gym.get_scenario(name, duration=0.5) for name in ("circle", "sinusoid", "paper-offset")
+    ]
+    envs = WMRVectorEnv(3, "backstepping", scenario=scenarios)
+    singles = [WMREnv("backstepping", sc) for sc in scenarios]
+    obs, _ = envs.reset(seed=0)
+    np.testing.assert_array_equal(obs, [env.reset(seed=i)[0] for i, env in enumerate(singles)])
+    rng = np.random.default_rng(3)
+    for _ in range(5):  # 0.5 s at the 0.1 s decision period
+        actions = rng.uniform(-0.3, 0.3, envs.action_space.shape)  # gains that do not diverge
+        obs, rewards, terminated, truncated, info = envs.step(actions)
+        last = [env.step(actions[i]) for i, env in enumerate(singles)]
+        for i, (o, r, term, trunc, _) in enumerate(last):
+            np.testing.assert_array_equal(obs[i], o)
+            assert rewards[i] == r and (terminated[i], truncated[i]) == (term, trunc)
+    # every member reached its own scenario's horizon, with that scenario's metrics
+    assert np.all(truncated) and not np.any(terminated)
+    for i, (env, (*_, single_info)) in enumerate(zip(singles, last, strict=True)):
+        assert env.time == 0.5
+        assert info["_metrics"][i] and set(single_info["metrics"]) <= set(info["metrics"])
+        for name, value in single_info["metrics"].items():
+            assert info["metrics"][name][i] == value, (i, name)
     envs.close()
 
 
