@@ -1,11 +1,25 @@
 """Analytic reference trajectories: derivatives, the unicycle property and closed-form values."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from wmr_gym import CircleReference, FigureEightReference, LineReference, SinusoidReference
+from wmr_gym import (
+    BacksteppingGains,
+    CircleReference,
+    FigureEightReference,
+    LineReference,
+    PIDGains,
+    Reference,
+    Scenario,
+    SinusoidReference,
+    get_scenario,
+    rollout,
+    rollout_many,
+    simulate,
+)
 
 # Columns of Reference.__call__.
 X, Y, THETA, V, OMEGA, V_DOT, OMEGA_DOT = range(7)
@@ -137,16 +151,50 @@ def test_sinusoid_advances_along_x_and_oscillates_in_y():
 
 
 @pytest.mark.parametrize(
-    ("build", "name"),
+    ("build", "message"),
     [
-        (lambda: LineReference(speed=0.0), "speed"),
-        (lambda: LineReference(speed=-1.0), "speed"),
-        (lambda: CircleReference(radius=-2.0), "radius"),
-        (lambda: CircleReference(speed=0.0), "speed"),
-        (lambda: FigureEightReference(period=float("nan")), "period"),
-        (lambda: SinusoidReference(amplitude=0.0), "amplitude"),
+        (lambda: LineReference(speed=0.0), r"^speed must be a finite number > 0, got 0\.0$"),
+        (lambda: LineReference(speed=-1.0), r"^speed must be .*, got -1\.0$"),
+        (lambda: CircleReference(radius=-2.0), r"^radius must be .*, got -2\.0$"),
+        (lambda: CircleReference(speed=0.0), r"^abs_speed must be .*, got 0\.0$"),
+        (lambda: FigureEightReference(period=float("nan")), r"^period must be .*, got nan$"),
+        (lambda: SinusoidReference(amplitude=0.0), r"^amplitude must be .*, got 0\.0$"),
     ],
 )
-def test_invalid_reference_parameters_raise_value_error_naming_them(build, name):
-    with pytest.raises(ValueError, match=name):
+def test_invalid_reference_parameters_raise_value_error_naming_them(build, message):
+    with pytest.raises(ValueError, match=message):
         build()
+
+
+@dataclass(frozen=True)
+class KindlessReference(Reference):
+    """A user-defined reference that never set ``kind`` (the base class's -1)."""
+
+    def params(self) -> np.ndarray:
+        return np.array([0.0, 0.0, 1.0, 0.5, 1.0])
+
+
+@dataclass(frozen=True)
+class MisnumberedReference(KindlessReference):
+    """A reference whose ``kind`` is no kind the kernel knows."""
+
+    kind = 17
+
+
+@pytest.mark.xfail(strict=True, reason="issue 7 item 4: unknown reference kinds fall through")
+@pytest.mark.parametrize("reference", [KindlessReference(), MisnumberedReference()])
+@pytest.mark.parametrize(
+    "run",
+    [
+        lambda sc: simulate(sc, "backstepping"),
+        lambda sc: rollout(sc, "pid", PIDGains.paper().to_array()),
+        lambda sc: rollout_many([get_scenario("circle", duration=0.1), sc], "backstepping",
+                                BacksteppingGains.paper().to_array()),
+    ],
+    ids=["simulate", "rollout", "rollout_many"],
+)  # fmt: skip
+def test_a_reference_of_unknown_kind_is_rejected_naming_the_reference(run, reference):
+    """Today the kernel silently integrates any unknown kind as a sinusoid."""
+    scenario = Scenario("unknown-kind", reference, (0.0, 0.0, 0.0), duration=0.1)
+    with pytest.raises(ValueError, match=r"(?i)reference"):
+        run(scenario)
