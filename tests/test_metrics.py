@@ -148,10 +148,35 @@ def test_final_errors_are_the_last_sample_magnitudes():
     assert m["final_heading_error"] == pytest.approx(0.1)
 
 
-def test_trajectory_metrics_property_equals_compute_metrics():
-    traj = synthetic(0.01, 100, e1=lambda t: np.exp(-t), tau_r=0.2, z2=lambda t: np.exp(-t))
-    assert traj.metrics == compute_metrics(traj)
-    assert list(traj.metrics) == list(METRIC_NAMES)
+def test_trajectory_metrics_property_gives_the_closed_form_values_in_the_documented_order():
+    """1 s of e1 = exp(-t) [m], z2 = exp(-t) [rad/s] and tau_R = 0.2 N m held, at dt = 10 ms."""
+    dt, decay = 0.01, lambda t: np.exp(-t)  # noqa: E731
+    m = synthetic(dt, 100, e1=decay, tau_r=0.2, z2=decay).metrics
+    assert list(m) == [
+        "settling_time_velocity",
+        "settling_time_tracking",
+        "peak_torque",
+        "itae_position",
+        "iae_position",
+        "itae_heading",
+        "iae_heading",
+        "energy",
+        "final_position_error",
+        "final_heading_error",
+        "diverged",
+    ]
+    # trapezoid rule on smooth integrands: error O(dt^2), below 1e-4 relative here
+    assert m["iae_position"] == pytest.approx(1 - math.exp(-1), rel=1e-4)
+    assert m["itae_position"] == pytest.approx(1 - 2 * math.exp(-1), rel=1e-4)
+    assert m["iae_heading"] == m["itae_heading"] == 0.0
+    assert m["energy"] == pytest.approx(0.2**2 * 1.0, rel=1e-12)
+    assert m["peak_torque"] == pytest.approx(0.2, rel=1e-15)
+    assert m["final_position_error"] == pytest.approx(math.exp(-1), rel=1e-12)
+    assert m["final_heading_error"] == 0.0
+    # e_p = exp(-t) > 0.02 m and |z2| > 2% of its peak (exp(-t) > 0.02) all through: unsettled
+    assert m["settling_time_tracking"] == pytest.approx(1.0)
+    assert m["settling_time_velocity"] == pytest.approx(1.0)
+    assert m["diverged"] is False
 
 
 @pytest.mark.parametrize(
@@ -252,5 +277,5 @@ def test_cost_is_the_weighted_sum_capped_below_the_divergence_penalty():
 
 @pytest.mark.parametrize("field", ["position", "heading", "energy", "diverged_penalty"])
 def test_invalid_cost_weights_raise_value_error_naming_them(field):
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=rf"^cost weight {field} must be .*, got -1\.0$"):
         CostWeights(**{field: -1.0})
