@@ -27,9 +27,10 @@ def test_any_divergence_costs_more_than_the_worst_non_diverged_candidate(n_scena
 
 
 def test_single_scenario_aggregate_is_the_per_run_cost():
+    """ITAE 3 costs 3; ITAE 1e9 is capped at half the penalty; a diverged run costs the penalty."""
     m = metrics([[3.0], [1e9], [2.0]], [[0], [0], [1]])
-    np.testing.assert_array_equal(mean_cost(m), cost_from_metrics(m)[:, 0])
-    assert mean_cost(m)[2] == CostWeights().diverged_penalty
+    np.testing.assert_array_equal(cost_from_metrics(m)[:, 0], [3.0, 5e3, 1e4])
+    np.testing.assert_array_equal(mean_cost(m), [3.0, 5e3, 1e4])
 
 
 def test_more_divergence_costs_more_and_no_divergence_is_the_plain_mean():
@@ -37,5 +38,5 @@ def test_more_divergence_costs_more_and_no_divergence_is_the_plain_mean():
         [[1.0, 2.0, 6.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], [[0, 0, 0], [1, 0, 0], [1, 1, 0]]
     )
     c = mean_cost(m)
-    assert c[0] == pytest.approx(3.0)
-    assert c[0] < c[1] < c[2] < CostWeights().diverged_penalty
+    # the mean of 1, 2, 6; then cap + (penalty - cap) f for f = 1/3 and 2/3 of the runs diverged
+    np.testing.assert_allclose(c, [3.0, 5e3 + 5e3 / 3, 5e3 + 2 * 5e3 / 3], rtol=1e-12)
