@@ -428,16 +428,16 @@ def test_pole_placement_pid_meets_other_specifications(params, settling_time, da
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "message"),
     [
-        ({"damping": 1.0}, "damping"),
-        ({"damping": 0.0}, "damping"),
-        ({"settling_time": -4.0}, "settling_time"),
-        ({"settling_time": float("nan")}, "settling_time"),
+        ({"damping": 1.0}, r"^damping must be < 1 for complex poles, got 1\.0$"),
+        ({"damping": 0.0}, r"^damping must be a finite number > 0, got 0\.0$"),
+        ({"settling_time": -4.0}, r"^settling_time must be a finite number > 0, got -4\.0$"),
+        ({"settling_time": float("nan")}, r"^settling_time must be .*, got nan$"),
     ],
 )
-def test_pole_placement_rejects_invalid_specifications(params, kwargs, name):
-    with pytest.raises(ValueError, match=name):
+def test_pole_placement_rejects_invalid_specifications(params, kwargs, message):
+    with pytest.raises(ValueError, match=message):
         design_pid(params, **kwargs)
 
 
