@@ -93,14 +93,39 @@ def test_state_rate_is_the_design_model_at_random_points(params):
         np.testing.assert_allclose(state_rate(*s, c), expected, rtol=1e-13, atol=1e-13)
 
 
-def test_kinetic_energy_and_input_power_match_their_definitions(params):
-    rng = np.random.default_rng(1)
+def test_kinetic_energy_and_input_power_follow_from_the_rigid_body_and_its_rolling_wheels(params):
+    """E = 1/2 m |p_dot|^2 + 1/2 I omega^2, p_dot the centre of mass's velocity from the
+    kinematics; the input power is each wheel's torque times its spin, the wheels (radius r, L/2
+    either side of the axle midpoint, a behind the centre of mass) rolling without slip. Wheel
+    velocities by central differences of their positions as the posture moves along q_dot."""
+    m, inertia, r, L, a = (params.mass, params.inertia, params.wheel_radius, params.track_width,
+                           params.com_offset)  # fmt: skip
     c = params.coefficients()
-    for v, w, tr, tl in rng.normal(size=(20, 4)) * [2, 5, 0.3, 0.3]:
-        assert kinetic_energy(v, w, c) == pytest.approx(energy(params, v, w), rel=1e-14)
-        assert input_power(v, w, tr, tl, c) == pytest.approx(
-            power(params, v, w, tr, tl), rel=1e-13, abs=1e-13
+    rng = np.random.default_rng(1)
+
+    def wheel_centres(q):
+        x, y, th = q
+        axle = np.array([x - a * math.cos(th), y - a * math.sin(th)])
+        to_right = 0.5 * L * np.array([math.sin(th), -math.cos(th)])
+        return axle + to_right, axle - to_right
+
+    h = 1e-6
+    for th, v, w, tr, tl in rng.normal(size=(20, 5)) * [3, 2, 5, 0.3, 0.3]:
+        q = np.array([0.4, -1.1, th])
+        q_dot = np.array(design_rhs(params, 0.0, 0.0)(0.0, [*q, v, w])[:3])
+        energy_rigid_body = (
+            0.5 * m * (q_dot[0] ** 2 + q_dot[1] ** 2) + 0.5 * inertia * q_dot[2] ** 2
         )
+        assert kinetic_energy(v, w, c) == pytest.approx(energy_rigid_body, rel=1e-13)
+        ahead, behind = wheel_centres(q + h * q_dot), wheel_centres(q - h * q_dot)
+        heading = np.array([math.cos(th), math.sin(th)])
+        normal = np.array([-math.sin(th), math.cos(th)])
+        power = 0.0
+        for tau, p1, p0 in zip((tr, tl), ahead, behind, strict=True):
+            velocity = (p1 - p0) / (2 * h)
+            assert velocity @ normal == pytest.approx(0.0, abs=1e-8)  # no side slip
+            power += tau * (velocity @ heading) / r  # torque x wheel spin
+        assert input_power(v, w, tr, tl, c) == pytest.approx(power, rel=1e-7, abs=1e-9)
 
 
 def test_power_is_the_time_derivative_of_energy_pointwise(params):
