@@ -85,8 +85,12 @@ def check_environment_example(ns: dict, printed: str, made: list) -> None:
     torque, gains_env = made
     assert torque.spec.id == "wmr_gym/WMRTorque-v0"
     assert torque.unwrapped.scenario.name == "circle"
-    assert torque.unwrapped.config.torque_limit == 1.0
     assert torque.action_space.shape == (2,) and torque.observation_space.shape == (8,)
+    # torque_limit=1.0: action (1, 1) holds 1 N m on each wheel for 10 ms; from rest the robot
+    # then drives straight at v_dot = 2 tau / (m r)
+    torque.reset(seed=0)
+    torque.step(np.ones(2, np.float32))
+    assert torque.unwrapped.state[3] == pytest.approx(2 * 1.0 / (0.5 * 0.0194) * 0.01, rel=1e-9)
     env = ns["env"]
     assert env is gains_env and env.spec.id == "wmr_gym/WMRGains-v0"
     assert env.unwrapped.scenario.name == "paper-offset"
