@@ -17,7 +17,7 @@ def positive_float(name: str) -> Callable[[str], float]:
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         try:
-            return positive(name, value)
+            return positive(name, value, given=repr(text))
         except ValueError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
 

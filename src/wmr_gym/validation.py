@@ -28,27 +28,32 @@ def _units(unit: str) -> str:
     return f" {unit}" if unit else ""
 
 
-def finite(name: str, value: Any, unit: str = "") -> float:
-    """A finite real number [unit]."""
+def finite(name: str, value: Any, unit: str = "", *, given: str | None = None) -> float:
+    """A finite real number [unit]; ``given`` is how the error shows the value (its repr by
+    default; the command line shows the text as typed)."""
     number = real_number(name, value)
     if not math.isfinite(number):
-        raise ValueError(f"{name} must be a finite number{_units(unit)}, got {value!r}")
+        raise ValueError(
+            f"{name} must be a finite number{_units(unit)}, got {given or repr(value)}"
+        )
     return number
 
 
-def positive(name: str, value: Any, unit: str = "") -> float:
+def positive(name: str, value: Any, unit: str = "", *, given: str | None = None) -> float:
     """A finite real number > 0 [unit]."""
     number = real_number(name, value)
     if not (math.isfinite(number) and number > 0):
-        raise ValueError(f"{name} must be finite and > 0{_units(unit)}, got {value!r}")
+        raise ValueError(f"{name} must be finite and > 0{_units(unit)}, got {given or repr(value)}")
     return number
 
 
-def non_negative(name: str, value: Any, unit: str = "") -> float:
+def non_negative(name: str, value: Any, unit: str = "", *, given: str | None = None) -> float:
     """A finite real number >= 0 [unit]."""
     number = real_number(name, value)
     if not (math.isfinite(number) and number >= 0):
-        raise ValueError(f"{name} must be finite and >= 0{_units(unit)}, got {value!r}")
+        raise ValueError(
+            f"{name} must be finite and >= 0{_units(unit)}, got {given or repr(value)}"
+        )
     return number
 
 

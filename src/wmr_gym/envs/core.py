@@ -112,7 +112,9 @@ def make_config(
         what = "half-widths >= 0 (x [m], y [m], theta [rad])"
         noise = finite_vector("initial_posture_noise", initial_posture_noise, 3, what)
         if np.any(noise < 0):
-            raise ValueError(f"initial_posture_noise must be 3 finite {what}, got {noise!r}")
+            raise ValueError(
+                f"initial_posture_noise must be 3 finite {what}, got {initial_posture_noise!r}"
+            )
     weights = CostWeights() if cost_weights is None else cost_weights
     if not isinstance(weights, CostWeights):
         raise ValueError(f"cost_weights must be a CostWeights, got {cost_weights!r}")
