@@ -28,6 +28,8 @@ from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
 from ..validation import finite_vector, one_of, positive, whole_steps
 from .observation import (
+    FLAG,
+    VALUE,
     DecisionSettings,
     Episodes,
     decide,
@@ -208,18 +210,14 @@ class RobotBatch:
         self.n_obs = len(observation_names(cfg.gains_mode))
         self.episodes = Episodes(
             decision=np.zeros(size, dtype=np.int64),
-            active=np.ones(size, dtype=np.bool_),
+            flags=np.zeros((size, len(FLAG)), dtype=np.bool_),
+            values=np.zeros((size, len(VALUE))),
             obs=np.zeros((size, self.n_obs), dtype=np.float32),
-            position_error=np.zeros(size),
-            lost=np.zeros(size, dtype=np.bool_),
-            terminated=np.zeros(size, dtype=np.bool_),
-            at_horizon=np.zeros(size, dtype=np.bool_),
-            truncated=np.zeros(size, dtype=np.bool_),
-            capped_cost=np.zeros(size),
-            rewards=np.zeros(size),
             metrics=np.zeros((size, kernel.N_METRICS)),
         )
+        self.episodes.flags[:, FLAG.active] = True
         self.obs = self.episodes.obs
+        self._partly_active = False  # whether the active flags may hold a False
         self.actions = np.zeros((size, cfg.action_size))
         w = cfg.weights
         self.settings = DecisionSettings(
@@ -254,7 +252,7 @@ class RobotBatch:
         ms.acc[members] = kernel.new_accumulators(1)
         ms.k0[members] = 0
         ms.k1[members] = 0
-        self.episodes.capped_cost[members] = 0.0
+        self.episodes.values[members, VALUE.capped_cost] = 0.0
         self.episodes.decision[members] = 0
         if self.centre_gains is not None:
             self.gains[members, : self.centre_gains.size] = self.centre_gains
@@ -270,12 +268,14 @@ class RobotBatch:
 
         ValueError, with nothing changed, for an action that is not a finite real number.
         """
-        _require_real(actions)
+        if not (isinstance(actions, np.ndarray) and actions.dtype.kind == "f"):
+            _require_real(actions)  # the common float array skips the slower check
         ep = self.episodes
-        if active is None:
-            ep.active[:] = True
-        else:
-            ep.active[:] = active
+        if active is not None:
+            ep.flags[:, FLAG.active] = active
+        elif self._partly_active:
+            ep.flags[:, FLAG.active] = True
+        self._partly_active = active is not None
         self.actions[:] = actions
         if self.centre_gains is not None:
             self._load_gains()
@@ -284,12 +284,22 @@ class RobotBatch:
             raise self._action_error(self.actions, bad)
         return ended
 
+    def flag(self, name: str) -> np.ndarray:
+        """(B,) view of one of the episodes' FLAG columns, e.g. ``"terminated"``."""
+        return self.episodes.flags[:, getattr(FLAG, name)]
+
+    def value(self, name: str) -> np.ndarray:
+        """(B,) view of one of the episodes' VALUE columns, e.g. ``"reward"``."""
+        return self.episodes.values[:, getattr(VALUE, name)]
+
     def check_actions(self, actions: Any, active: np.ndarray) -> None:
         """ValueError naming the first action of an active member that is not a finite real
         number; nothing changes."""
         _require_real(actions)
         a = np.asarray(actions, dtype=np.float64).reshape(self.actions.shape)
-        bad = first_bad_action(a, active)
+        flags = np.zeros((self.size, len(FLAG)), dtype=np.bool_)
+        flags[:, FLAG.active] = active
+        bad = first_bad_action(a, flags)
         if bad >= 0:
             raise self._action_error(a, bad)
 
@@ -304,14 +314,15 @@ class RobotBatch:
         """Gains mode: the active members' actions become the gains in force (log-uniform
         within the Gains record's bounds); nothing changes if an action is not finite."""
         ep = self.episodes
-        if first_bad_action(self.actions, ep.active) >= 0:
+        if first_bad_action(self.actions, ep.flags) >= 0:
             return  # the compiled step reports it
         g = self.config.gains_class.denormalize(self.actions)
         k = self.centre_gains.size
-        if ep.active.all():
+        active = ep.flags[:, FLAG.active]
+        if active.all():
             self.gains[:, :k] = g
         else:
-            self.gains[ep.active, :k] = g[ep.active]
+            self.gains[active, :k] = g[active]
 
     def gains_dict(self, member: int) -> dict[str, float]:
         names = self.config.gains_class.names()

@@ -38,27 +38,18 @@ GAINS_NAMES = (*TRACKING_NAMES, "z1", "z2")
 OBS = index_table("Observation", GAINS_NAMES)  # the tracking entries lead in both modes
 BOUNDED_NAMES = ("sin_e3", "cos_e3")  # in [-1, 1]; every other entry is unbounded
 
-Episodes = namedtuple(
-    "Episodes",
-    (
-        "decision",
-        "active",
-        "obs",
-        "position_error",
-        "lost",
-        "terminated",
-        "at_horizon",
-        "truncated",
-        "capped_cost",
-        "rewards",
-        "metrics",
-    ),
-)
+# Per-member episode flags: ``active`` members step (the others restart this step); the end
+# flags of the last step.
+FLAG = index_table("EpisodeFlag", ("active", "lost", "terminated", "at_horizon", "truncated"))
+# Per-member episode values: position error [m] of the observation, cost so far (capped), the
+# last step's reward.
+VALUE = index_table("EpisodeValue", ("position_error", "capped_cost", "reward"))
+
+Episodes = namedtuple("Episodes", ("decision", "flags", "values", "obs", "metrics"))
 Episodes.__doc__ = """Per-member episode bookkeeping of an env batch: ``decision`` (B,) int64
-decisions taken, ``active`` (B,) bool members that step (the others restart), ``obs`` (B, n_obs)
-float32, ``position_error`` (B,) [m], the end flags ``lost``, ``terminated``, ``at_horizon``,
-``truncated`` (B,) bool, ``capped_cost`` (B,) cost so far, ``rewards`` (B,) of the last step and
-``metrics`` (B, N_METRICS) of the episodes that ended on it (zero rows elsewhere)."""
+decisions taken, ``flags`` (B, len(FLAG)) bool, ``values`` (B, len(VALUE)), ``obs`` (B, n_obs)
+float32 and ``metrics`` (B, N_METRICS) of the episodes that ended on the last step (zero rows
+elsewhere)."""
 
 DecisionSettings = namedtuple(
     "DecisionSettings",
@@ -94,12 +85,12 @@ def observation_space(gains_mode: bool) -> spaces.Box:
 
 
 @jit
-def first_bad_action(actions, active):
+def first_bad_action(actions, flags):
     """The flat index (member * width + column) of the first non-finite action of an active
-    member, or -1."""
+    member (``flags`` of :class:`Episodes`), or -1."""
     width = actions.shape[1]
     for i in range(actions.shape[0]):
-        if active[i]:
+        if flags[i, FLAG.active]:
             for j in range(width):
                 if not abs(actions[i, j]) < math.inf:
                     return i * width + j
@@ -114,7 +105,7 @@ def _open_windows(m, ms, ep, horizon, settings, actions):
     member gets the empty window [0, 0) and decision 0."""
     n_steps = horizon.n_steps
     for i in range(actions.shape[0]):
-        if not ep.active[i]:
+        if not ep.flags[i, FLAG.active]:
             ms.k0[i] = 0
             ms.k1[i] = 0
             ep.decision[i] = 0
@@ -136,7 +127,7 @@ def observe(m, ms, ep, horizon):
 
     Writes (e1, e2, sin e3, cos e3, v, omega, v_r, omega_r) and, in gains mode, z1 = v_c - v and
     z2 = omega_c - omega of the kinematic law with the member's gains, into ``ep.obs`` (float32),
-    and the position error sqrt(e1^2 + e2^2) [m] into ``ep.position_error``.
+    and the position error sqrt(e1^2 + e2^2) [m] into ``ep.values``.
     """
     for i in range(ms.state.shape[0]):
         t = min(ms.k1[i], horizon.n_steps) * horizon.dt
@@ -172,7 +163,7 @@ def observe(m, ms, ep, horizon):
             )
             row[OBS.z1] = v_c - v
             row[OBS.z2] = w_c - w
-        ep.position_error[i] = math.sqrt(e1 * e1 + e2 * e2)
+        ep.values[i, VALUE.position_error] = math.sqrt(e1 * e1 + e2 * e2)
 
 
 @jit
@@ -191,21 +182,23 @@ def _close_decisions(ms, ep, horizon, settings):
     ended = 0
     for i in range(ms.acc.shape[0]):
         acc = ms.acc[i]
+        flags = ep.flags[i]
+        values = ep.values[i]
         ep.metrics[i, :] = 0.0
-        if not ep.active[i]:
-            ep.lost[i] = False
-            ep.terminated[i] = False
-            ep.at_horizon[i] = False
-            ep.truncated[i] = False
-            ep.rewards[i] = 0.0
+        if not flags[FLAG.active]:
+            flags[FLAG.lost] = False
+            flags[FLAG.terminated] = False
+            flags[FLAG.at_horizon] = False
+            flags[FLAG.truncated] = False
+            values[VALUE.reward] = 0.0
             continue
-        lost = ep.position_error[i] > settings.max_position_error
+        lost = values[VALUE.position_error] > settings.max_position_error
         terminated = lost or acc[ACC.diverged] != 0.0
         at_horizon = ep.decision[i] >= settings.n_decisions
-        ep.lost[i] = lost
-        ep.terminated[i] = terminated
-        ep.at_horizon[i] = at_horizon
-        ep.truncated[i] = at_horizon or ep.decision[i] >= settings.max_steps
+        flags[FLAG.lost] = lost
+        flags[FLAG.terminated] = terminated
+        flags[FLAG.at_horizon] = at_horizon
+        flags[FLAG.truncated] = at_horizon or ep.decision[i] >= settings.max_steps
         cost = running_cost(
             settings.weight_position,
             settings.weight_heading,
@@ -216,8 +209,8 @@ def _close_decisions(ms, ep, horizon, settings):
         )
         capped = min(cost, settings.cost_cap)
         penalty = settings.diverged_penalty
-        ep.rewards[i] = ep.capped_cost[i] - (penalty if terminated else capped)
-        ep.capped_cost[i] = capped
+        values[VALUE.reward] = values[VALUE.capped_cost] - (penalty if terminated else capped)
+        values[VALUE.capped_cost] = capped
         if terminated or at_horizon:
             ended += 1
             if lost:
@@ -234,7 +227,7 @@ def _decide(m, ms, ep, horizon, settings, actions):
     through the kernel, and the observation, end flags, rewards and metrics of ``ep`` are
     refreshed; ``ended`` counts the episodes that ended.
     """
-    bad = first_bad_action(actions, ep.active)
+    bad = first_bad_action(actions, ep.flags)
     if bad >= 0:
         return bad, 0
     _open_windows(m, ms, ep, horizon, settings, actions)

@@ -238,14 +238,13 @@ class WMRVectorEnv(VectorEnv):
                 postures = r.batch.state0[members, POSTURE]
             r.reset_members(members, postures)
         ended = r.step(actions, active)
-        ep = r.episodes
-        rewards = ep.rewards.copy()
-        terminated = ep.terminated.copy()
-        truncated = ep.truncated.copy()
+        rewards = r.value("reward").copy()
+        terminated = r.flag("terminated").copy()
+        truncated = r.flag("truncated").copy()
         info = self._info(terminated.copy())
         if ended:
-            done = terminated | ep.at_horizon
-            rows = ep.metrics
+            done = terminated | r.flag("at_horizon")
+            rows = r.episodes.metrics
             metrics: dict[str, Any] = {}
             for name, values in metrics_to_dict(rows).items():
                 metrics[name] = values

@@ -21,7 +21,7 @@ from .core import (
     make_config,
     start_posture,
 )
-from .observation import observation_names, observation_space
+from .observation import FLAG, VALUE, observation_names, observation_space
 
 RESET_OPTIONS = ("scenario", "initial_posture")
 
@@ -269,7 +269,7 @@ class WMREnv(gym.Env):
         r = self._robots
         ended = r.step(action)
         ep = r.episodes
-        terminated = bool(ep.terminated[0])
+        terminated = bool(ep.flags[0, FLAG.terminated])
         info: dict[str, Any] = {"diverged": terminated}
         if self.config.gains_mode:
             info["gains"] = r.gains_dict(0)
@@ -281,7 +281,8 @@ class WMREnv(gym.Env):
             self._trail_len += 1
             if self.render_mode == "human":
                 self.render()
-        return r.obs[0].copy(), float(ep.rewards[0]), terminated, bool(ep.truncated[0]), info
+        reward = float(ep.values[0, VALUE.reward])
+        return r.obs[0].copy(), reward, terminated, bool(ep.flags[0, FLAG.truncated]), info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
