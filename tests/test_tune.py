@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import pickle
 import signal
 import subprocess
@@ -41,6 +42,11 @@ def config(controller="backstepping", optimizer="cmaes", budget=60, popsize=10, 
 
 def history_without_time(history):
     return [{k: v for k, v in h.items() if k != "wall_time_s"} for h in history]
+
+
+def two_objectives(x, cost):
+    """(P, 2) objectives for NSGA-II: the cost and a second, conflicting one."""
+    return np.stack([cost, np.sum((x - 0.5) ** 2, axis=1)], axis=1)
 
 
 def read_history(path):
@@ -115,13 +121,77 @@ def test_every_optimizer_stays_in_the_box_and_within_budget(name):
         assert x.shape[1] == 5 and len(x) <= 10
         assert np.all((x >= -1) & (x <= 1))
         cost = np.sum(x**2, axis=1)
-        opt.tell(x, cost, np.stack([cost, np.sum((x - 0.5) ** 2, axis=1)], axis=1))
+        opt.tell(x, cost, two_objectives(x, cost))
     result = run_search(config(optimizer=name, budget=65), None, progress=False)
     assert result.status == "complete"
     assert result.state.generation == 6 and len(result.state.history) == 6
     assert result.state.evaluations <= 65
     assert np.isfinite(result.state.best_cost)
     assert result.summary["best"]["metrics"]["cost"] == result.state.best_cost
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_result_is_the_best_candidate_told_and_counts_every_evaluation(name):
+    opt = make_optimizer(name, np.zeros(3), 10, 0)
+    assert opt.result.best_x is None and opt.result.best_cost == math.inf
+    assert opt.result.evaluations == 0
+    told = 0.5 * opt.ask()  # not what was asked
+    cost = np.arange(len(told), 0, -1.0)  # the last candidate is the best, at cost 1
+    opt.tell(told, cost, two_objectives(told, cost))
+    np.testing.assert_array_equal(opt.result.best_x, told[-1])
+    assert opt.result.best_cost == 1.0 and opt.result.evaluations == len(told)
+    worse = opt.ask()
+    opt.tell(worse, np.full(len(worse), 2.0), two_objectives(worse, np.full(len(worse), 2.0)))
+    np.testing.assert_array_equal(opt.result.best_x, told[-1])
+    assert opt.result.best_cost == 1.0 and opt.result.evaluations == len(told) + len(worse)
+
+
+def test_cmaes_learns_from_the_candidates_told_not_those_asked():
+    opt = make_optimizer("cmaes", np.zeros(4), 10, 0)
+    asked = opt.ask()
+    told = np.full_like(asked, 0.25)
+    opt.tell(told, np.arange(10.0))
+    np.testing.assert_allclose(opt.es.mean, told[0], rtol=0, atol=1e-15)
+    assert not np.allclose(np.mean(asked, axis=0), 0.25, atol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["ga", "nsga2"])
+def test_pymoo_keeps_the_candidates_told_as_its_population(name):
+    opt = make_optimizer(name, np.zeros(3), 10, 0)
+    told = 0.5 * opt.ask()
+    cost = np.arange(len(told), dtype=float)
+    opt.tell(told, cost, two_objectives(told, cost))
+    np.testing.assert_array_equal(
+        np.sort(opt.algorithm.pop.get("X"), axis=0), np.sort(told, axis=0)
+    )
+
+
+def test_tell_refuses_candidates_and_costs_that_do_not_fit():
+    opt = make_optimizer("random", np.zeros(3), 10, 0)
+    x = opt.ask()
+    with pytest.raises(ValueError, match=r"x must have shape \(P, 3\), got \(10, 2\)"):
+        opt.tell(x[:, :2], np.ones(10))
+    with pytest.raises(ValueError, match=r"cost must have shape \(10,\), got \(9,\)"):
+        opt.tell(x, np.ones(9))
+    nsga2 = make_optimizer("nsga2", np.zeros(3), 10, 0)
+    x = nsga2.ask()
+    with pytest.raises(ValueError, match="nsga2 needs objectives of shape"):
+        nsga2.tell(x, np.ones(len(x)))
+    with pytest.raises(ValueError, match="one asked generation of 10 candidates, got 4"):
+        nsga2.tell(x[:4], np.ones(4), np.ones((4, 2)))
+
+
+def test_cmaes_stops_when_pycma_says_so_and_random_search_never_does():
+    cmaes, random = (make_optimizer(n, np.zeros(4), 10, 0) for n in ("cmaes", "random"))
+    assert not cmaes.stop() and not random.stop()
+    for _ in range(100):  # the same population every generation: the mean stagnates
+        for opt in (cmaes, random):
+            opt.ask()
+            opt.tell(np.full((10, 4), 0.25), np.arange(10.0))
+        if cmaes.stop():
+            break
+    assert cmaes.stop() and "tolxstagnation" in cmaes.es.stop()
+    assert not random.stop()
 
 
 @pytest.mark.parametrize("name", ["cmaes", "ga", "nsga2"])

@@ -6,14 +6,22 @@ All randomness comes from one ``np.random.Generator`` per optimiser, seeded from
 inside the optimiser object, so that pickling the object checkpoints its RNG state too and a
 resumed search draws exactly what an uninterrupted one would.
 
+As in pycma's ask/tell protocol, ``tell`` takes the candidates with their costs and updates the
+optimiser from those candidates (they may differ from what ``ask`` returned), ``result`` is the
+best candidate told so far with the number of evaluations, and ``stop()`` is True once the
+optimiser itself says it is done.
+
 - ``cmaes``: ``cma.CMAEvolutionStrategy`` with ``bounds=[-1, 1]`` (pycma's BoundTransform), mean
   started at the normalised start gains, sigma0 = 0.5 (a quarter of the box width). pycma's own
   ``seed`` option seeds numpy's global RNG; instead its ``randn`` option draws from this optimiser's
-  Generator, which is the same seeding made explicit. pycma's stopping criteria are ignored: a
-  search runs to its budget.
+  Generator, which is the same seeding made explicit. pycma's convergence criteria (tolx, tolfun,
+  tolfunhist, tolflatfitness, tolstagnation, maxiter) are switched off, so that a search runs to
+  its budget; ``stop()`` passes on the criteria left on, which flag a numerical dead end (e.g.
+  tolconditioncov, a covariance matrix too ill-conditioned to sample, or noeffectcoord).
 - ``ga``: pymoo's ``GA`` (tournament selection, SBX crossover, polynomial mutation, duplicates
   eliminated), seeded through ``algorithm.setup(problem, seed=seed)``; its first population is the
-  start point plus uniform samples.
+  start point plus uniform samples. Its termination is set beyond reach, so ``stop()`` stays
+  False.
 - ``nsga2``: pymoo's ``NSGA2`` on two objectives, the tracking part (w_p ITAE_position +
   w_h ITAE_heading) and the energy part (w_e energy) of the cost, each the mean over scenarios.
   Their sum is the scalar cost (below the cap), so the front is the trade-off inside the one tuning
@@ -21,13 +29,14 @@ resumed search draws exactly what an uninterrupted one would.
   candidate's peak torque sits at the limit and settling times plateau at the horizon, which leaves
   NSGA-II no ordering to work with. First population as for ``ga``.
 - ``random``: candidates drawn uniformly from the box, ignoring the start point: the floor every
-  optimiser must beat.
+  optimiser must beat. It never stops by itself.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from typing import NamedTuple
 
 import cma
 import numpy as np
@@ -58,6 +67,20 @@ def min_popsize(optimizer: str) -> int:
     return {"cmaes": 2, "ga": 2, "nsga2": 4, "random": 1}[optimizer]
 
 
+class OptimizerResult(NamedTuple):
+    """The best candidate told so far (pycma's ``es.result`` in small).
+
+    Attributes:
+        best_x: (k,) the best candidate in normalised coordinates, None before the first ``tell``.
+        best_cost: its cost, inf before the first ``tell``.
+        evaluations: candidates told so far.
+    """
+
+    best_x: np.ndarray | None
+    best_cost: float
+    evaluations: int
+
+
 class Optimizer(ABC):
     """Ask for a generation of candidates in [-1, 1]^k, tell their costs, repeat.
 
@@ -73,14 +96,46 @@ class Optimizer(ABC):
         self.n_free = n_free
         self.popsize = popsize
         self.seed = seed
+        self._result = OptimizerResult(None, math.inf, 0)
 
     @abstractmethod
     def ask(self) -> np.ndarray:
         """(P, k) candidates of the next generation, P <= popsize, inside [-1, 1]."""
 
-    @abstractmethod
     def tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None = None) -> None:
-        """Report the (P,) costs (and, for NSGA-II, (P, 2) objectives) of the asked candidates."""
+        """Update the optimiser from the (P, k) candidates ``x`` and their (P,) costs (and, for
+        NSGA-II, their (P, 2) objectives); ``result`` then counts them. ValueError if the shapes
+        do not fit."""
+        x = np.array(x, dtype=float)
+        cost = np.array(cost, dtype=float)
+        if x.ndim != 2 or x.shape[1] != self.n_free or len(x) == 0:
+            raise ValueError(f"tell: x must have shape (P, {self.n_free}), got {x.shape}")
+        if cost.shape != (len(x),):
+            raise ValueError(f"tell: cost must have shape ({len(x)},), got {cost.shape}")
+        if self.n_objectives > 1 and np.shape(objectives) != (len(x), self.n_objectives):
+            raise ValueError(
+                f"tell: {self.name} needs objectives of shape ({len(x)}, {self.n_objectives}), "
+                f"got {None if objectives is None else np.shape(objectives)}"
+            )
+        self._tell(x, cost, objectives)
+        best = self._result
+        i = int(np.argmin(cost))
+        if cost[i] < best.best_cost:
+            best = best._replace(best_x=x[i].copy(), best_cost=float(cost[i]))
+        self._result = best._replace(evaluations=best.evaluations + len(x))
+
+    @abstractmethod
+    def _tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None) -> None:
+        """Update the optimiser's own state from the told (already checked) arrays."""
+
+    @property
+    def result(self) -> OptimizerResult:
+        """The best candidate told so far, its cost and the evaluations told."""
+        return self._result
+
+    def stop(self) -> bool:
+        """True once the optimiser itself says it is done (never, unless a subclass says so)."""
+        return False
 
 
 class _Randn:
@@ -118,15 +173,17 @@ class CMAES(Optimizer):
             "maxiter": math.inf,
         }
         self.es = cma.CMAEvolutionStrategy(np.asarray(x0, dtype=float), sigma0, options)
-        self._asked: list | None = None
 
     def ask(self) -> np.ndarray:
-        self._asked = self.es.ask()
-        return np.clip(np.array(self._asked), -1.0, 1.0)
+        return np.clip(np.array(self.es.ask()), -1.0, 1.0)
 
-    def tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None = None) -> None:
-        self.es.tell(self._asked, [float(c) for c in cost])
-        self._asked = None
+    def _tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None) -> None:
+        # pycma finds the genotype of an asked candidate by its value and maps any other back
+        # through its bound transform, so the candidates told are the ones it learns from.
+        self.es.tell(list(x), [float(c) for c in cost])
+
+    def stop(self) -> bool:
+        return bool(self.es.stop())
 
 
 class _Box(Problem):
@@ -162,11 +219,21 @@ class _Pymoo(Optimizer):
         self._asked = self.algorithm.ask()
         return np.array(self._asked.get("X"), dtype=float)
 
-    def tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None = None) -> None:
-        F = np.asarray(cost, dtype=float)[:, None] if self.n_objectives == 1 else objectives
-        Evaluator().eval(StaticProblem(self.problem, F=F), self._asked)
-        self.algorithm.tell(infills=self._asked)
+    def _tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None) -> None:
+        asked = self._asked
+        if asked is None or len(asked) != len(x):
+            raise ValueError(
+                f"tell: {self.name} is told one asked generation of "
+                f"{0 if asked is None else len(asked)} candidates, got {len(x)}"
+            )
+        asked.set("X", x)  # the asked individuals keep pymoo's bookkeeping, with x as told
+        F = cost[:, None] if self.n_objectives == 1 else np.asarray(objectives, dtype=float)
+        Evaluator().eval(StaticProblem(self.problem, F=F), asked)
+        self.algorithm.tell(infills=asked)
         self._asked = None
+
+    def stop(self) -> bool:
+        return not self.algorithm.has_next()
 
 
 def _ga_comparison(pop, P, random_state=None, **kwargs):
@@ -221,8 +288,8 @@ class RandomSearch(Optimizer):
     def ask(self) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, (self.popsize, self.n_free))
 
-    def tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None = None) -> None:
-        pass
+    def _tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None) -> None:
+        """Nothing to learn: only ``result`` records what is told."""
 
 
 def make_optimizer(name: str, x0: np.ndarray, popsize: int, seed: int) -> Optimizer:
