@@ -18,9 +18,10 @@ import wmr_gym
 from tune import main_job
 from tune.cli import main
 from tune.objective import Objective
-from tune.optimizers import OPTIMIZERS, make_optimizer
+from tune.optimizers import CMAES, OPTIMIZERS, make_optimizer
 from tune.report import non_dominated
-from tune.search import SearchConfig, run_search
+from tune.search import run_search
+from tune.settings import SearchConfig
 
 SCENARIOS = ("paper-origin", "paper-offset")
 
@@ -192,6 +193,14 @@ def test_cmaes_stops_when_pycma_says_so_and_random_search_never_does():
             break
     assert cmaes.stop() and "tolxstagnation" in cmaes.es.stop()
     assert not random.stop()
+
+
+def test_search_ends_when_the_optimizer_stops(monkeypatch):
+    monkeypatch.setattr(CMAES, "stop", lambda self: self.result.evaluations >= 30)
+    result = run_search(config(budget=100), None, progress=False)
+    assert result.status == "complete"
+    assert result.state.generation == 3 and result.state.evaluations == 30
+    assert result.summary["generations"] == 3
 
 
 @pytest.mark.parametrize("name", ["cmaes", "ga", "nsga2"])

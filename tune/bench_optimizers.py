@@ -21,7 +21,8 @@ from . import report
 from .args import torque_limit_arg
 from .errors import CliError
 from .optimizers import OPTIMIZERS, default_popsize
-from .search import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig, run_search
+from .search import run_search
+from .settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
 
 DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
 

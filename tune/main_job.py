@@ -26,13 +26,8 @@ from wmr_gym.controllers import gains_class
 from . import report
 from .objective import Objective
 from .optimizers import default_popsize
-from .search import (
-    INTERRUPTED_STATUS,
-    PAPER_SCENARIOS,
-    PAPER_TORQUE_LIMIT,
-    SearchConfig,
-    run_search,
-)
+from .search import INTERRUPTED_STATUS, run_search
+from .settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
 
 OUT = Path("results") / "latest"
 CONTROLLERS = ("backstepping", "pid")

@@ -52,6 +52,20 @@ class Evaluation:
     metrics: dict
     objectives: np.ndarray
 
+    def row(self, i: int) -> Evaluation:
+        """The scores of candidate ``i`` alone, as a batch of one (copies)."""
+
+        def one(values: np.ndarray) -> np.ndarray:
+            return values[i : i + 1].copy()
+
+        return Evaluation(
+            gains=one(self.gains),
+            cost=one(self.cost),
+            scenario_cost=one(self.scenario_cost),
+            metrics={name: one(values) for name, values in self.metrics.items()},
+            objectives=one(self.objectives),
+        )
+
     def scenario_metrics(self, row: int, scenarios: Sequence[str]) -> dict:
         """``{scenario: {metric: value, "cost": value}}`` of one candidate, JSON-ready."""
         out = {}

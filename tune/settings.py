@@ -1,0 +1,98 @@
+"""The settings of a gain search (:class:`SearchConfig`) and the tuner's defaults.
+
+A SearchConfig holds everything that determines a search's result; its :meth:`~SearchConfig.settings`
+record goes into ``summary.json`` and into the checkpoint, where a resumed search checks it
+against its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from wmr_gym import CostWeights
+from wmr_gym.controllers import gains_class
+
+from .objective import Objective
+from .optimizers import SIGMA0
+
+PAPER_SCENARIOS = ("paper-origin", "paper-offset")
+PAPER_TORQUE_LIMIT = 0.3  # N m: the PID torque peak the paper reports (sec. 6.2)
+DEFAULT_BUDGET = 1500
+NSGA2_OBJECTIVES = ("tracking_cost", "energy_cost")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Everything that determines a search's result.
+
+    Attributes:
+        controller: ``"backstepping"`` or ``"pid"``.
+        optimizer: one of ``OPTIMIZERS``.
+        scenarios: scenario names; the cost is their mean.
+        torque_limit: per-wheel torque limit [N m], None for none.
+        budget: evaluations (candidates) allowed; ``budget // popsize`` generations run.
+        popsize: candidates per generation.
+        seed: seeds the optimiser's Generator.
+        start: the start gains ``{name: value}``; frozen gains keep these values.
+        freeze: names of the frozen gains.
+        start_source: ``"paper"`` or the start file's path (for the record).
+        dt: integration and control period [s].
+        weights: the cost weights (default: the shared ``CostWeights()``).
+    """
+
+    controller: str
+    optimizer: str
+    scenarios: tuple[str, ...]
+    torque_limit: float | None
+    budget: int
+    popsize: int
+    seed: int
+    start: dict
+    freeze: tuple[str, ...] = ()
+    start_source: str = "paper"
+    dt: float = 1e-3
+    weights: CostWeights = field(default_factory=CostWeights)
+
+    @property
+    def generations(self) -> int:
+        return self.budget // self.popsize
+
+    def objective(self) -> Objective:
+        return Objective(
+            self.controller,
+            self.scenarios,
+            torque_limit=self.torque_limit,
+            start=gains_class(self.controller).from_dict(self.start),
+            freeze=self.freeze,
+            weights=self.weights,
+            dt=self.dt,
+        )
+
+    def settings(self) -> dict:
+        """JSON-ready record of the settings (``summary.json``'s ``settings``)."""
+        doc = {
+            "controller": self.controller,
+            "optimizer": self.optimizer,
+            "scenarios": list(self.scenarios),
+            "torque_limit": self.torque_limit,
+            "budget": self.budget,
+            "popsize": self.popsize,
+            "generations": self.generations,
+            "seed": self.seed,
+            "freeze": list(self.freeze),
+            "start": self.start_source,
+            "start_gains": dict(self.start),
+            "dt": self.dt,
+            "cost_weights": asdict(self.weights),
+            "search_space": "normalised log-gain coordinates in [-1, 1] over the Gains BOUNDS",
+            "bounds": {n: list(b) for n, b in gains_class(self.controller).BOUNDS.items()},
+        }
+        if self.optimizer == "cmaes":
+            doc["sigma0"] = SIGMA0
+        if self.optimizer == "nsga2":
+            doc["objectives"] = list(NSGA2_OBJECTIVES)
+        return doc
+
+    def limit_text(self) -> str:
+        """The torque limit for titles and messages: ``"0.3 N m"`` or ``"none"``."""
+        return "none" if self.torque_limit is None else f"{self.torque_limit:g} N m"

@@ -1,0 +1,160 @@
+"""``python -m tune tune``: search the gains of one controller with CMA-ES, a GA, NSGA-II or random
+search, checkpointing every generation.
+
+The search itself is :mod:`tune.search`; this module turns the command line into a
+:class:`tune.settings.SearchConfig`. Every input is validated before the output folder is created,
+so bad input writes nothing. SIGINT ends the run with exit status 130 after writing the checkpoint
+and the best-so-far outputs; ``--resume`` continues from the checkpoint in ``--out``.
+
+Outputs in ``--out``: see :mod:`tune.outputs`, plus ``checkpoint.pkl`` (:mod:`tune.checkpoint`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+import wmr_gym
+from wmr_gym.controllers import CONTROLLERS, gains_class
+
+from .args import torque_limit_arg
+from .checkpoint import load_checkpoint
+from .errors import CliError
+from .gains_io import resolve_gains_arg
+from .optimizers import OPTIMIZERS, default_popsize, min_popsize
+from .outputs import print_result
+from .search import INTERRUPTED_STATUS, run_search
+from .settings import DEFAULT_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="search a controller's gains (CMA-ES, GA, NSGA-II or random search)",
+        description=(
+            "Search the gains of one controller in normalised log-gain coordinates. The cost is "
+            "the mean over --scenario of the shared tuning cost (wmr_gym.cost). nsga2 searches "
+            "two objectives, the tracking part (ITAE) and the energy part of that cost."
+        ),
+    )
+    p.add_argument("--controller", required=True, choices=sorted(CONTROLLERS))
+    p.add_argument("--optimizer", default="cmaes", choices=OPTIMIZERS)
+    p.add_argument(
+        "--scenario",
+        action="append",
+        choices=list(wmr_gym.SCENARIOS),
+        metavar="NAME",
+        help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)}); "
+        f"one of {', '.join(wmr_gym.SCENARIOS)}",
+    )
+    p.add_argument(
+        "--torque-limit",
+        type=torque_limit_arg,
+        default=PAPER_TORQUE_LIMIT,
+        metavar="NM",
+        help=f"per-wheel torque limit [N m] or 'none' (default {PAPER_TORQUE_LIMIT})",
+    )
+    p.add_argument(
+        "--budget",
+        type=int,
+        default=DEFAULT_BUDGET,
+        metavar="EVALUATIONS",
+        help=f"candidates to evaluate (default {DEFAULT_BUDGET})",
+    )
+    p.add_argument(
+        "--popsize",
+        type=int,
+        default=None,
+        help="candidates per generation (default 10 for cmaes, 20 for the others)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the optimiser (default 0)")
+    p.add_argument(
+        "--freeze",
+        default="",
+        metavar="NAME,...",
+        help="gains kept at their start values, e.g. k1,k2,k3",
+    )
+    p.add_argument("--start", default="paper", help="start gains: paper or FILE.json")
+    p.add_argument(
+        "--out", default=None, help="output folder (default results/tune/CONTROLLER-OPTIMIZER)"
+    )
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--json", action="store_true", help="print one JSON object (summary and timing)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace) -> SearchConfig:
+    """Validate the arguments into a SearchConfig; CliError naming the first problem."""
+    controller = args.controller
+    names = gains_class(controller).names()
+    scenarios = tuple(args.scenario or PAPER_SCENARIOS)
+    repeated = sorted({s for s in scenarios if scenarios.count(s) > 1})
+    if repeated:
+        raise CliError(f"--scenario {', '.join(repeated)} given more than once")
+    freeze = tuple(dict.fromkeys(n.strip() for n in args.freeze.split(",") if n.strip()))
+    unknown = [n for n in freeze if n not in names]
+    if unknown:
+        raise CliError(
+            f"--freeze: unknown {controller} gain(s) {', '.join(unknown)}; allowed: {', '.join(names)}"
+        )
+    n_free = len(names) - len(freeze)
+    if n_free == 0:
+        raise CliError(f"--freeze leaves no {controller} gain to tune")
+    if args.optimizer == "cmaes" and n_free < 2:
+        raise CliError("--optimizer cmaes needs at least 2 free gains; freeze fewer")
+    popsize = args.popsize if args.popsize is not None else default_popsize(args.optimizer, n_free)
+    if popsize < min_popsize(args.optimizer):
+        raise CliError(
+            f"--popsize must be >= {min_popsize(args.optimizer)} for {args.optimizer}, got {popsize}"
+        )
+    if args.budget < popsize:
+        raise CliError(
+            f"--budget {args.budget} is below one generation ({popsize} evaluations); "
+            "raise --budget or lower --popsize"
+        )
+    if args.seed < 0:
+        raise CliError(f"--seed must be >= 0, got {args.seed}")
+    if args.start == "design":
+        raise CliError("--start must be paper or FILE.json")
+    start = resolve_gains_arg(args.start, controller)
+    return SearchConfig(
+        controller=controller,
+        optimizer=args.optimizer,
+        scenarios=scenarios,
+        torque_limit=args.torque_limit,
+        budget=args.budget,
+        popsize=popsize,
+        seed=args.seed,
+        start=start.to_dict(),
+        freeze=freeze,
+        start_source=args.start if args.start == "paper" else os.path.abspath(args.start),
+    )
+
+
+def default_out(config: SearchConfig) -> Path:
+    return Path("results") / "tune" / f"{config.controller}-{config.optimizer}"
+
+
+def check_out_dir(out: Path) -> None:
+    """CliError if ``out`` exists and is not a folder, or cannot be created."""
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {os.fspath(out)!r} exists and is not a folder")
+    parent = next((p for p in [out, *out.parents] if p.exists()), Path("."))
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CliError(f"--out {os.fspath(out)!r}: {os.fspath(parent)!r} is not writable")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    out = Path(args.out) if args.out else default_out(config)
+    check_out_dir(out)
+    state = load_checkpoint(out, config) if args.resume else None
+    result = run_search(config, out, resume=args.resume, progress=not args.no_progress, state=state)
+    if args.json:
+        print(json.dumps({**result.summary, "out": os.fspath(out), "timing": result.timing}))
+    else:
+        print_result(result, out)
+    return INTERRUPTED_STATUS if result.status == "interrupted" else 0
