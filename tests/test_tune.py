@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import main_job
+from tune import main_job, reproduce
 from tune.cli import main
 from tune.objective import Objective
 from tune.optimizers import CMAES, OPTIMIZERS, make_optimizer
@@ -368,6 +368,21 @@ def test_sigint_writes_checkpoint_and_best_so_far_and_exits_130(tmp_path):
     for name in ("best_gains.json", "history.csv", "convergence.png"):
         assert (out / name).exists()
     assert len(read_history(out / "history.csv")) == state.generation
+
+
+# --- reproduce -----------------------------------------------------------------------------------
+
+
+def test_reproduce_report_text_follows_the_gains_and_the_run():
+    gains = wmr_gym.BacksteppingGains(k3=30.0, k5=80.0)
+    case = reproduce.Case("paper-origin", "backstepping", "test", gains, 1e-3)
+    traj = wmr_gym.simulate("paper-origin", "backstepping", gains)
+    text = reproduce._backstepping_origin(case, traj)
+    # robot at the origin facing +x, the line at 45 deg and 1.4 m/s: omega_c(0) = K3 v_r sin(e3)
+    assert f"asks for {30.0 * 1.4 * np.sin(np.pi / 4):.1f} rad/s at once" in text
+    assert "faces 45 deg away from the line" in text
+    assert "K5 = 80 1/s" in text and "yaw loop (K5 = 80)" in text
+    assert f"The peak torque is {traj.metrics['peak_torque']:.3g} N m, above" in text
 
 
 # --- main job and benchmark ----------------------------------------------------------------------
