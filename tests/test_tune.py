@@ -129,6 +129,9 @@ def test_every_optimizer_stays_in_the_box_and_within_budget(name):
     assert result.state.evaluations <= 65
     assert np.isfinite(result.state.best_cost)
     assert result.summary["best"]["metrics"]["cost"] == result.state.best_cost
+    best_row = result.config.objective().gains(result.state.best_x)[0]  # the optimiser's best x
+    np.testing.assert_array_equal(best_row, result.state.best.gains[0])
+    assert result.best_gains == result.summary["best"]["gains"]
 
 
 @pytest.mark.parametrize("name", OPTIMIZERS)

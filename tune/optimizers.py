@@ -14,10 +14,12 @@ optimiser itself says it is done.
 - ``cmaes``: ``cma.CMAEvolutionStrategy`` with ``bounds=[-1, 1]`` (pycma's BoundTransform), mean
   started at the normalised start gains, sigma0 = 0.5 (a quarter of the box width). pycma's own
   ``seed`` option seeds numpy's global RNG; instead its ``randn`` option draws from this optimiser's
-  Generator, which is the same seeding made explicit. pycma's convergence criteria (tolx, tolfun,
+  Generator, which is the same seeding made explicit. pycma's tolerance criteria (tolx, tolfun,
   tolfunhist, tolflatfitness, tolstagnation, maxiter) are switched off, so that a search runs to
-  its budget; ``stop()`` passes on the criteria left on, which flag a numerical dead end (e.g.
-  tolconditioncov, a covariance matrix too ill-conditioned to sample, or noeffectcoord).
+  its budget; ``stop()`` passes on the criteria left on, which flag a search that has broken
+  down: tolxstagnation (the mean has stopped moving), noeffectaxis and noeffectcoord (steps too
+  small to change the mean), tolconditioncov (a covariance too ill-conditioned to sample),
+  tolfacupx and tolupsigma (the step size blowing up).
 - ``ga``: pymoo's ``GA`` (tournament selection, SBX crossover, polynomial mutation, duplicates
   eliminated), seeded through ``algorithm.setup(problem, seed=seed)``; its first population is the
   start point plus uniform samples. Its termination is set beyond reach, so ``stop()`` stays
