@@ -217,3 +217,29 @@ def test_negative_mass_raises_value_error_naming_it():
 def test_bad_initial_velocity_raises_value_error_naming_it(velocity):
     with pytest.raises(ValueError, match=r"initial_velocity.*" + re.escape(repr(velocity))):
         Scenario("s", LineReference(), (0.0, 0.0, 0.0), initial_velocity=velocity)
+
+
+@pytest.mark.parametrize("record", [False, True])
+def test_threaded_and_serial_rollout_builds_write_identical_outputs(record):
+    """One loop, two builds: metrics, row counts and trajectories agree to the bit, including a
+    member that diverges early (numba once dropped a store of the threaded build)."""
+    scenario = get_scenario("paper-offset", duration=0.5)
+    gains = random_gains("backstepping", 5, seed=4)
+    b = build_batch([scenario] * gains.shape[0], "backstepping", gains)
+    outs = []
+    for run in (kernel.rollout_batch, kernel.rollout_batch_serial):
+        rows = b.n_steps + 1 if record else 0
+        out = kernel.RolloutOutput(
+            np.full((b.size, kernel.N_METRICS), np.nan),
+            np.full(b.size, -1, dtype=np.int64),
+            np.full((b.size if record else 0, rows, kernel.N_COLUMNS), np.nan),
+        )
+        run(b.members, b.state0, b.horizon, out)
+        outs.append(out)
+    threaded, serial = outs
+    np.testing.assert_array_equal(threaded.metrics, serial.metrics)
+    np.testing.assert_array_equal(threaded.samples, serial.samples)
+    np.testing.assert_array_equal(threaded.traj, serial.traj)
+    diverged = serial.metrics[:, kernel.METRIC.diverged] == 1.0
+    assert np.all(serial.samples[~diverged] == b.n_steps + 1)
+    assert np.any(diverged) and np.all(serial.samples[diverged] < b.n_steps + 1)

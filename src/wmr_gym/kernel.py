@@ -160,13 +160,13 @@ def new_accumulators(batch):
 @jit
 def new_member_state(state0, n_steps):
     """Fresh :class:`MemberState` of ``state0`` (B, len(STATE)) members: zero controller memory
-    and torques, empty windows."""
+    and torques, empty windows, an unwritten |z| window."""
     size = state0.shape[0]
     return MemberState(
         state0.copy(),
         np.zeros((size, len(MEMORY))),
         new_accumulators(size),
-        np.zeros((size, n_steps + 1, len(Z_WINDOW))),
+        np.empty((size, n_steps + 1, len(Z_WINDOW))),  # each sample writes its row first
         np.zeros((size, 2)),
         np.zeros(size, dtype=np.int64),
         np.zeros(size, dtype=np.int64),
@@ -189,7 +189,7 @@ def _control(member, s, t, memory, ext_tau, dt, first):
     e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, cos_th, sin_th, c_r, s_r)
     e3 = angle_of(s3, c3)
     if ctrl == TORQUE:
-        return ext_tau[WHEEL.right], ext_tau[WHEEL.left], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
+        return ext_tau[0], ext_tau[1], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
     v_c, w_c, v_c_dot, w_c_dot = velocity_command(
         g[KINEMATIC_GAIN.k1],
         g[KINEMATIC_GAIN.k2],
@@ -409,7 +409,7 @@ def advance_member(m, i, ms, j, horizon, traj):
     if acc[ACC.diverged] != 0.0:
         return
     memory = ms.memory[j]
-    ext_tau = ms.ext_tau[j]
+    ext_tau = (ms.ext_tau[j, WHEEL.right], ms.ext_tau[j, WHEEL.left])
     zrow = ms.zbuf[j]
     state = ms.state[j]
     member = (m.controller, m.gains[i], m.nominal[i], m.ref_kind[i], m.ref[i])
@@ -444,6 +444,17 @@ def advance_member(m, i, ms, j, horizon, traj):
     _store_state(state, (x, y, th, v, w))
 
 
+@jit
+def _finish_member(ms, j, horizon, out, i):
+    """Metrics and row count of the member in row ``j`` of ``ms`` into row ``i`` of ``out``.
+
+    A function of its own: numba's parfor lowering (seen in 0.68) drops a direct ``out.samples[i] = ...``
+    store in a ``prange`` body when ``out`` is a namedtuple, while stores made in a callee land.
+    """
+    finalize_metrics(ms.acc[j], ms.zbuf[j], horizon, out.metrics[i])
+    out.samples[i] = int(ms.acc[j, ACC.samples])
+
+
 def _advance_all(m, ms, horizon):
     """Advance every member i from sample ms.k0[i] to ms.k1[i] (the envs' path)."""
     no_traj = np.empty((0, N_COLUMNS))
@@ -460,8 +471,7 @@ def _rollout_all(m, state0, horizon, out):
         ms = new_member_state(state0[i : i + 1], horizon.n_steps)
         ms.k1[0] = horizon.n_steps + 1
         advance_member(m, i, ms, 0, horizon, out.traj[i] if record else no_traj)
-        finalize_metrics(ms.acc[0], ms.zbuf[0], horizon, out.metrics[i])
-        out.samples[i] = int(ms.acc[0, ACC.samples])
+        _finish_member(ms, 0, horizon, out, i)
 
 
 advance_batch, advance_batch_serial = twin_builds(_advance_all)

@@ -224,8 +224,7 @@ def run_batch(batch: Batch, *, trajectories: bool = False) -> kernel.RolloutOutp
         samples=np.zeros(batch.size, dtype=np.int64),
         traj=np.empty((batch.size if trajectories else 0, rows, kernel.N_COLUMNS)),
     )
-    run = kernel.rollout_batch_serial if batch.size == 1 else kernel.rollout_batch
-    run(batch.members, batch.state0, batch.horizon, out)
+    kernel.rollout_batch(batch.members, batch.state0, batch.horizon, out)
     return out
 
 
