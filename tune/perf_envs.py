@@ -3,7 +3,7 @@
 In one process: the time per ``step`` of ``gymnasium.make("wmr_gym/WMRTorque-v0")`` (10 physics
 steps inside) against ``gymnasium.make("CartPole-v1")``, both with their default wrappers, and the
 env-steps per second of the native vector env at 256 envs (each env-step is 10 physics steps).
-Targets (README): WMRTorque step <= 1.5x a CartPole step; vector env >= 1e6 env-steps/s.
+Targets (README): WMRTorque step <= 1.0x a CartPole step; vector env >= 1e6 env-steps/s.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import wmr_gym  # noqa: F401  (registers the ids)
 
 TORQUE_ID = "wmr_gym/WMRTorque-v0"
-STEP_RATIO_TARGET = 1.5
+STEP_RATIO_TARGET = 1.0
 VECTOR_TARGET = 1e6  # env-steps/s
 VECTOR_ENVS = 256
 

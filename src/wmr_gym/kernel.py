@@ -372,32 +372,6 @@ def load_state(row):
 
 
 @jit
-def _store_state(row, s):
-    row[STATE.x], row[STATE.y], row[STATE.theta], row[STATE.v], row[STATE.omega] = s
-
-
-@jit
-def _record_row(row, t, s, sample, command):
-    """One trajectory row in TRAJECTORY_COLUMNS order."""
-    e1, e2, e3, z1, z2, tau_r, tau_l = sample
-    row[COLUMN.t] = t
-    row[COLUMN.x] = s[STATE.x]
-    row[COLUMN.y] = s[STATE.y]
-    row[COLUMN.theta] = s[STATE.theta]
-    row[COLUMN.v] = s[STATE.v]
-    row[COLUMN.omega] = s[STATE.omega]
-    row[COLUMN.tau_r] = tau_r
-    row[COLUMN.tau_l] = tau_l
-    row[COLUMN.e1] = e1
-    row[COLUMN.e2] = e2
-    row[COLUMN.e3] = e3
-    row[COLUMN.z1] = z1
-    row[COLUMN.z2] = z2
-    row[COLUMN.v_c] = command[0]
-    row[COLUMN.omega_c] = command[1]
-
-
-@jit
 def advance_member(m, i, ms, j, horizon, traj):
     """Process samples ms.k0[j]..ms.k1[j]-1 of member ``i`` of ``m`` (its state in row ``j`` of
     ``ms``), integrating after each sample with k < n_steps.
@@ -433,33 +407,42 @@ def advance_member(m, i, ms, j, horizon, traj):
             break
         sample = (e1, e2, e3, z1, z2, tau_r, tau_l)
         record_sample(acc, zrow, k, t, sample, horizon)
-        if record:
-            _record_row(traj[k], t, (x, y, th, v, w), sample, (v_c, w_c))
+        if record:  # one row in TRAJECTORY_COLUMNS order
+            row = traj[k]
+            row[COLUMN.t] = t
+            row[COLUMN.x], row[COLUMN.y], row[COLUMN.theta] = x, y, th
+            row[COLUMN.v], row[COLUMN.omega] = v, w
+            row[COLUMN.tau_r], row[COLUMN.tau_l] = tau_r, tau_l
+            row[COLUMN.e1], row[COLUMN.e2], row[COLUMN.e3] = e1, e2, e3
+            row[COLUMN.z1], row[COLUMN.z2] = z1, z2
+            row[COLUMN.v_c], row[COLUMN.omega_c] = v_c, w_c
         if k < n_steps:
             nxt = _rk4((x, y, th, v, w), cos_th, sin_th, tau_r, tau_l, plant, dt)
             if not _within_bounds(nxt):
                 acc[ACC.diverged] = 1.0
                 break
             x, y, th, v, w = nxt
-    _store_state(state, (x, y, th, v, w))
+    state[STATE.x], state[STATE.y], state[STATE.theta] = x, y, th
+    state[STATE.v], state[STATE.omega] = v, w
 
 
 @jit
-def _finish_member(ms, j, horizon, out, i):
-    """Metrics and row count of the member in row ``j`` of ``ms`` into row ``i`` of ``out``.
+def _finish_member(ms, horizon, out, i):
+    """Metrics and row count of the one-member state ``ms`` into row ``i`` of ``out``.
 
-    A function of its own: numba's parfor lowering (seen in 0.68) drops a direct ``out.samples[i] = ...``
-    store in a ``prange`` body when ``out`` is a namedtuple, while stores made in a callee land.
+    A function of its own: numba's parfor lowering (seen in 0.68) drops a direct
+    ``out.samples[i] = ...`` store of a ``prange`` body when ``out`` is a namedtuple.
     """
-    finalize_metrics(ms.acc[j], ms.zbuf[j], horizon, out.metrics[i])
-    out.samples[i] = int(ms.acc[j, ACC.samples])
+    finalize_metrics(ms.acc[0], ms.zbuf[0], horizon, out.metrics[i])
+    out.samples[i] = int(ms.acc[0, ACC.samples])
 
 
 def _advance_all(m, ms, horizon):
     """Advance every member i from sample ms.k0[i] to ms.k1[i] (the envs' path)."""
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(ms.state.shape[0]):
-        advance_member(m, i, ms, i, horizon, no_traj)
+        member = np.int64(i)  # numba's parfor types the index unsigned in one of its passes,
+        advance_member(m, member, ms, member, horizon, no_traj)  # which would compile callees twice
 
 
 def _rollout_all(m, state0, horizon, out):
@@ -468,10 +451,11 @@ def _rollout_all(m, state0, horizon, out):
     record = out.traj.shape[0] > 0
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(state0.shape[0]):
-        ms = new_member_state(state0[i : i + 1], horizon.n_steps)
+        member = np.int64(i)  # one callee signature (see _advance_all)
+        ms = new_member_state(state0[member : member + 1], horizon.n_steps)
         ms.k1[0] = horizon.n_steps + 1
-        advance_member(m, i, ms, 0, horizon, out.traj[i] if record else no_traj)
-        _finish_member(ms, 0, horizon, out, i)
+        advance_member(m, member, ms, 0, horizon, out.traj[member] if record else no_traj)
+        _finish_member(ms, horizon, out, member)
 
 
 advance_batch, advance_batch_serial = twin_builds(_advance_all)

@@ -233,7 +233,8 @@ def _decide(m, ms, ep, horizon, settings, actions):
     _open_windows(m, ms, ep, horizon, settings, actions)
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(ms.state.shape[0]):
-        advance_member(m, i, ms, i, horizon, no_traj)
+        member = np.int64(i)  # one callee signature (see kernel._advance_all)
+        advance_member(m, member, ms, member, horizon, no_traj)
     observe(m, ms, ep, horizon)
     return -1, _close_decisions(ms, ep, horizon, settings)
 
