@@ -2,10 +2,12 @@
 numpy transcription of the definitions, divergence and torque limits; the cost built on them."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 
+import wmr_gym.metrics
 from wmr_gym import (
     CostWeights,
     Trajectory,
@@ -152,19 +154,9 @@ def test_trajectory_metrics_property_gives_the_closed_form_values_in_the_documen
     """1 s of e1 = exp(-t) [m], z2 = exp(-t) [rad/s] and tau_R = 0.2 N m held, at dt = 10 ms."""
     dt, decay = 0.01, lambda t: np.exp(-t)  # noqa: E731
     m = synthetic(dt, 100, e1=decay, tau_r=0.2, z2=decay).metrics
-    assert list(m) == [
-        "settling_time_velocity",
-        "settling_time_tracking",
-        "peak_torque",
-        "itae_position",
-        "iae_position",
-        "itae_heading",
-        "iae_heading",
-        "energy",
-        "final_position_error",
-        "final_heading_error",
-        "diverged",
-    ]
+    bullets = re.findall(r"^- .*?(?=^- |\Z)", wmr_gym.metrics.__doc__, re.M | re.S)
+    documented = [n for b in bullets for n in re.findall(r"``([a-z_]+)``", b) if n != "diverged"]
+    assert list(m) == [*documented, "diverged"]  # the module docstring's order, diverged last
     # trapezoid rule on smooth integrands: error O(dt^2), below 1e-4 relative here
     assert m["iae_position"] == pytest.approx(1 - math.exp(-1), rel=1e-4)
     assert m["itae_position"] == pytest.approx(1 - 2 * math.exp(-1), rel=1e-4)

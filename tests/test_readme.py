@@ -23,20 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 SNIPPETS = re.findall(r"```python\n(.*?)```", README, re.S)
 
-# The metric names the README lists (section "Library").
-README_METRICS = {
-    "settling_time_velocity",
-    "settling_time_tracking",
-    "peak_torque",
-    "itae_position",
-    "iae_position",
-    "itae_heading",
-    "iae_heading",
-    "energy",
-    "final_position_error",
-    "final_heading_error",
-    "diverged",
-}
+# The metric names the README lists (section "Library"), read off its Metrics bullet.
+_METRICS_BULLET = re.search(r"^- Metrics \(SI units.*?(?=^- )", README, re.S | re.M).group(0)
+README_METRICS = set(re.findall(r"`([a-z_]+)`", _METRICS_BULLET)) - {"wmr_gym"}
 
 
 def run_snippet(index: int) -> dict:

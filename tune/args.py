@@ -29,3 +29,14 @@ def torque_limit_arg(text: str) -> float | None:
     if text.strip().lower() == "none":
         return None
     return positive_float("--torque-limit")(text)
+
+
+def add_torque_limit_option(parser: argparse.ArgumentParser, default: float | None) -> None:
+    """``--torque-limit NM|none``, the per-wheel limit shared by the search commands."""
+    parser.add_argument(
+        "--torque-limit",
+        type=torque_limit_arg,
+        default=default,
+        metavar="NM",
+        help=f"per-wheel torque limit [N m] or 'none' (default {default})",
+    )

@@ -18,7 +18,7 @@ from wmr_gym.atomic import write_atomic_bytes
 from wmr_gym.controllers import CONTROLLERS, gains_class
 
 from . import report
-from .args import torque_limit_arg
+from .args import add_torque_limit_option
 from .errors import CliError
 from .optimizers import OPTIMIZERS, default_popsize
 from .search import run_search
@@ -53,13 +53,7 @@ def add_parser(sub) -> None:
         metavar="NAME",
         help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)})",
     )
-    p.add_argument(
-        "--torque-limit",
-        type=torque_limit_arg,
-        default=PAPER_TORQUE_LIMIT,
-        metavar="NM",
-        help=f"per-wheel torque limit [N m] or 'none' (default {PAPER_TORQUE_LIMIT})",
-    )
+    add_torque_limit_option(p, PAPER_TORQUE_LIMIT)
     p.add_argument("--out", default=os.fspath(DEFAULT_OUT), help="Markdown report to write")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)

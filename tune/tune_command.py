@@ -19,7 +19,7 @@ from pathlib import Path
 import wmr_gym
 from wmr_gym.controllers import CONTROLLERS, gains_class
 
-from .args import torque_limit_arg
+from .args import add_torque_limit_option
 from .checkpoint import load_checkpoint
 from .errors import CliError
 from .gains_io import resolve_gains_arg
@@ -49,13 +49,7 @@ def add_parser(sub) -> None:
         help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)}); "
         f"one of {', '.join(wmr_gym.SCENARIOS)}",
     )
-    p.add_argument(
-        "--torque-limit",
-        type=torque_limit_arg,
-        default=PAPER_TORQUE_LIMIT,
-        metavar="NM",
-        help=f"per-wheel torque limit [N m] or 'none' (default {PAPER_TORQUE_LIMIT})",
-    )
+    add_torque_limit_option(p, PAPER_TORQUE_LIMIT)
     p.add_argument(
         "--budget",
         type=int,

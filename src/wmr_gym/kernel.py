@@ -174,6 +174,31 @@ def new_member_state(state0, n_steps):
 
 
 @jit
+def kinematic_command(g, nominal, error, v, omega, ref):
+    """The kinematic law (:func:`~wmr_gym.controllers.kinematic.velocity_command`) with a
+    member's gain row ``g`` and nominal coefficients: ``error`` = (e1, e2, cos e3, sin e3),
+    ``ref`` = (v_r, omega_r, v_r_dot, omega_r_dot); returns (v_c, omega_c, v_c_dot, omega_c_dot)."""
+    e1, e2, c3, s3 = error
+    v_r, w_r, v_r_dot, w_r_dot = ref
+    return velocity_command(
+        g[KINEMATIC_GAIN.k1],
+        g[KINEMATIC_GAIN.k2],
+        g[KINEMATIC_GAIN.k3],
+        e1,
+        e2,
+        c3,
+        s3,
+        v,
+        omega,
+        v_r,
+        w_r,
+        v_r_dot,
+        w_r_dot,
+        nominal[COEF.com_offset],
+    )
+
+
+@jit
 def _control(member, s, t, memory, ext_tau, dt, first):
     """Controller output at one sample of the state tuple ``s`` = (x, y, cos theta, sin theta,
     v, omega) for ``member`` = (controller kind, gains, nominal coefficients, reference kind,
@@ -190,21 +215,8 @@ def _control(member, s, t, memory, ext_tau, dt, first):
     e3 = angle_of(s3, c3)
     if ctrl == TORQUE:
         return ext_tau[0], ext_tau[1], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
-    v_c, w_c, v_c_dot, w_c_dot = velocity_command(
-        g[KINEMATIC_GAIN.k1],
-        g[KINEMATIC_GAIN.k2],
-        g[KINEMATIC_GAIN.k3],
-        e1,
-        e2,
-        c3,
-        s3,
-        v,
-        omega,
-        v_r,
-        w_r,
-        v_r_dot,
-        w_r_dot,
-        nominal[COEF.com_offset],
+    v_c, w_c, v_c_dot, w_c_dot = kinematic_command(
+        g, nominal, (e1, e2, c3, s3), v, omega, (v_r, w_r, v_r_dot, w_r_dot)
     )
     z1 = v_c - v  # eq. (19)
     z2 = w_c - omega  # eq. (24)

@@ -17,20 +17,19 @@ from gymnasium import spaces
 from numba import prange
 
 from .._jit import jit, twin_builds
-from ..controllers.kinematic import frame_error, velocity_command
+from ..controllers.kinematic import frame_error
 from ..cost import running_cost
 from ..kernel import (
     ACC,
-    KINEMATIC_GAIN,
     N_COLUMNS,
     TORQUE,
     WHEEL,
     advance_member,
     finalize_metrics,
+    kinematic_command,
     load_state,
 )
 from ..layouts import index_table
-from ..params import COEF
 from ..references import reference_frame
 
 TRACKING_NAMES = ("e1", "e2", "sin_e3", "cos_e3", "v", "omega", "v_r", "omega_r")
@@ -144,22 +143,8 @@ def observe(m, ms, ep, horizon):
         row[OBS.v_r] = v_r
         row[OBS.omega_r] = w_r
         if m.controller != TORQUE:
-            g = m.gains[i]
-            v_c, w_c, _, _ = velocity_command(
-                g[KINEMATIC_GAIN.k1],
-                g[KINEMATIC_GAIN.k2],
-                g[KINEMATIC_GAIN.k3],
-                e1,
-                e2,
-                c3,
-                s3,
-                v,
-                w,
-                v_r,
-                w_r,
-                v_r_dot,
-                w_r_dot,
-                m.nominal[i, COEF.com_offset],
+            v_c, w_c, _, _ = kinematic_command(
+                m.gains[i], m.nominal[i], (e1, e2, c3, s3), v, w, (v_r, w_r, v_r_dot, w_r_dot)
             )
             row[OBS.z1] = v_c - v
             row[OBS.z2] = w_c - w
