@@ -80,7 +80,7 @@ def _open_loop(plant, state0, torques, dt, n_steps):
     )
     b = build_batch([sc], "torque", np.zeros((1, 1)), dt=dt)
     assert b.n_steps == n_steps
-    ms = kernel.new_member_state(b.state0, n_steps)
+    ms = kernel.new_member_state(b.state0, n_steps, 0)
     ms.ext_tau[0] = torques
     out = np.empty((n_steps + 1, 5))
     out[0] = ms.state[0]

@@ -114,7 +114,7 @@ def test_pid_memory_slots_hold_the_integrals_and_last_errors_of_the_recorded_run
     gains = PIDGains.paper()
     traj = wmr_gym.simulate(sc, "pid", gains)
     b = build_batch([sc], "pid", gains.to_array()[None, :])
-    ms = kernel.new_member_state(b.state0, b.n_steps)
+    ms = kernel.new_member_state(b.state0, b.n_steps, 0)
     ms.k1[0] = b.n_steps + 1
     kernel.advance_batch_serial(b.members, ms, b.horizon)
     memory = ms.memory[0]

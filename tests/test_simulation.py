@@ -92,7 +92,7 @@ def test_batched_env_path_in_chunks_equals_simulate():
     gains = random_gains("pid", 2, seed=2)
     dt = 1e-3
     b = build_batch([scenario] * gains.shape[0], "pid", gains, dt=dt)
-    ms = kernel.new_member_state(b.state0, b.n_steps)
+    ms = kernel.new_member_state(b.state0, b.n_steps, 0)
     trajs = [simulate(scenario, "pid", row, dt=dt) for row in gains]
     for k0 in range(0, b.n_steps + 1, 250):
         k1 = min(k0 + 250, b.n_steps + 1)

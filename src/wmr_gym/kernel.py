@@ -38,6 +38,17 @@ from .controllers.pid import pid_output
 from .dynamics import posture_rate, state_rate, velocity_rate, wheel_torques
 from .layouts import index_table
 from .params import COEF
+from .realism import (
+    CONSTANT,
+    NOISE,
+    REALISM,
+    STEP,
+    STREAM,
+    back_emf,
+    friction_torque,
+    normal_draw,
+    wheel_speeds,
+)
 from .references import reference_frame
 
 BACKSTEPPING, PID, TORQUE = 0, 1, 2
@@ -129,16 +140,33 @@ N_ACCUMULATORS = len(ACC)
 Z_WINDOW = index_table("ZWindow", ("z1", "z2"))  # |z1|, |z2| at every sample
 
 Members = namedtuple(
-    "Members", ("controller", "gains", "plant", "nominal", "ref_kind", "ref", "torque_limit")
+    "Members",
+    (
+        "controller",
+        "gains",
+        "plant",
+        "nominal",
+        "ref_kind",
+        "ref",
+        "torque_limit",
+        "realism",
+        "noise_seed",
+    ),
 )
 Members.__doc__ = """Per-member inputs: ``controller`` (int kind, shared), ``gains`` (B, MAX_GAINS),
 ``plant`` and ``nominal`` (B, len(COEF)) coefficients, ``ref_kind`` (B,) int64, ``ref`` (B,
-N_REFERENCE_PARAMS), ``torque_limit`` (B,) [N m per wheel]."""
+N_REFERENCE_PARAMS), ``torque_limit`` (B,) [N m per wheel], ``realism`` (B, len(REALISM)) rows of
+:class:`~wmr_gym.realism.Realism` and ``noise_seed`` (B,) uint64 keys of their noise draws."""
 
-MemberState = namedtuple("MemberState", ("state", "memory", "acc", "zbuf", "ext_tau", "k0", "k1"))
+MemberState = namedtuple(
+    "MemberState",
+    ("state", "memory", "acc", "zbuf", "ext_tau", "k0", "k1", "disturbance", "delayed"),
+)
 MemberState.__doc__ = """Persistent per-member arrays: ``state`` (B, len(STATE)), ``memory`` (B,
 len(MEMORY)), ``acc`` (B, N_ACCUMULATORS), ``zbuf`` (B, n_steps + 1, len(Z_WINDOW)), ``ext_tau``
-(B, 2) wheel torques used by TORQUE [N m], ``k0``/``k1`` (B,) int64 sample windows."""
+(B, 2) wheel torques used by TORQUE [N m], ``k0``/``k1`` (B,) int64 sample windows,
+``disturbance`` (B, 2) the noise disturbance's last value [N m] and ``delayed`` (B, D, 2) the
+commanded torques in flight of an actuator delay of up to D samples [N m]."""
 
 Horizon = namedtuple("Horizon", ("n_steps", "dt"))
 Horizon.__doc__ = "What a batch shares: ``n_steps`` integration steps of ``dt`` seconds."
@@ -158,9 +186,10 @@ def new_accumulators(batch):
 
 
 @jit
-def new_member_state(state0, n_steps):
+def new_member_state(state0, n_steps, max_delay):
     """Fresh :class:`MemberState` of ``state0`` (B, len(STATE)) members: zero controller memory
-    and torques, empty windows, an unwritten |z| window."""
+    and torques, empty windows, an unwritten |z| window, room for ``max_delay`` samples of
+    actuator delay."""
     size = state0.shape[0]
     return MemberState(
         state0.copy(),
@@ -170,6 +199,8 @@ def new_member_state(state0, n_steps):
         np.zeros((size, 2)),
         np.zeros(size, dtype=np.int64),
         np.zeros(size, dtype=np.int64),
+        np.zeros((size, 2)),
+        np.zeros((size, max(max_delay, 1), 2)),
     )
 
 
@@ -199,6 +230,87 @@ def kinematic_command(g, nominal, error, v, omega, ref):
 
 
 @jit
+def _errors(ref_kind, ref, t, s):
+    """Tracking errors at time t [s] of the state tuple ``s`` = (x, y, cos theta, sin theta,
+    ...) and the reference velocities: (e1, e2, cos e3, sin e3, e3, v_r, omega_r, v_r_dot,
+    omega_r_dot)."""
+    x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(ref_kind, ref, t)
+    e1, e2, c3, s3 = frame_error(x_r - s[0], y_r - s[1], s[2], s[3], c_r, s_r)
+    return e1, e2, c3, s3, angle_of(s3, c3), v_r, w_r, v_r_dot, w_r_dot
+
+
+@jit
+def measure(s, rz, seed, k):
+    """What the sensors report at sample k of the state tuple ``s`` = (x, y, theta, v, omega):
+    each entry plus its Gaussian noise (:mod:`wmr_gym.realism`, parameter row ``rz``, noise key
+    ``seed``)."""
+    x, y, th, v, w = s
+    return (
+        x + rz[REALISM.noise_x] * normal_draw(seed, STREAM.x, k),
+        y + rz[REALISM.noise_y] * normal_draw(seed, STREAM.y, k),
+        th + rz[REALISM.noise_theta] * normal_draw(seed, STREAM.theta, k),
+        v + rz[REALISM.noise_v] * normal_draw(seed, STREAM.v, k),
+        w + rz[REALISM.noise_omega] * normal_draw(seed, STREAM.omega, k),
+    )
+
+
+@jit
+def _noisy(rz):
+    return (
+        rz[REALISM.noise_x] > 0.0
+        or rz[REALISM.noise_y] > 0.0
+        or rz[REALISM.noise_theta] > 0.0
+        or rz[REALISM.noise_v] > 0.0
+        or rz[REALISM.noise_omega] > 0.0
+    )
+
+
+@jit
+def _actuate(tau, velocity, rz, plant, delayed, k):
+    """The torques that reach the wheels over sample k of the (clipped) command ``tau``: delayed
+    by ``rz``'s whole samples through the ring ``delayed`` (zero until the first command
+    arrives), then reduced by the back-EMF of the wheel speeds of ``velocity`` = (v, omega)."""
+    tau_r, tau_l = tau
+    d = int(rz[REALISM.delay])
+    if d > 0:
+        slot = k % d
+        command = (tau_r, tau_l)
+        tau_r, tau_l = (delayed[slot, 0], delayed[slot, 1]) if k >= d else (0.0, 0.0)
+        delayed[slot, 0], delayed[slot, 1] = command
+    limit = rz[REALISM.speed_limit]
+    if limit < math.inf:
+        w_r, w_l = wheel_speeds(
+            velocity[0], velocity[1], plant[COEF.wheel_radius], 0.5 * plant[COEF.track_width]
+        )
+        tau_r, tau_l = back_emf(tau_r, w_r, limit), back_emf(tau_l, w_l, limit)
+    return tau_r, tau_l
+
+
+@jit
+def _disturbance(rz, seed, k, dt, last):
+    """(tau_d,R, tau_d,L) [N m] held over sample k (:mod:`wmr_gym.realism`); the noise kind
+    updates its last value ``last`` in place."""
+    kind = rz[REALISM.disturbance_kind]
+    d_r, d_l = rz[REALISM.disturbance_r], rz[REALISM.disturbance_l]
+    if kind == CONSTANT:
+        return d_r, d_l
+    if kind == STEP:
+        return (d_r, d_l) if k * dt >= rz[REALISM.step_time] else (0.0, 0.0)
+    if kind == NOISE:
+        n_r = normal_draw(seed, STREAM.tau_d_r, k)
+        n_l = normal_draw(seed, STREAM.tau_d_l, k)
+        if k == 0:  # the stationary law
+            last[0], last[1] = d_r * n_r, d_l * n_l
+        else:
+            alpha = math.exp(-2.0 * math.pi * rz[REALISM.cutoff] * dt)
+            gain = math.sqrt(1.0 - alpha * alpha)
+            last[0] = alpha * last[0] + d_r * gain * n_r
+            last[1] = alpha * last[1] + d_l * gain * n_l
+        return last[0], last[1]
+    return 0.0, 0.0
+
+
+@jit
 def _control(member, s, t, memory, ext_tau, dt, first):
     """Controller output at one sample of the state tuple ``s`` = (x, y, cos theta, sin theta,
     v, omega) for ``member`` = (controller kind, gains, nominal coefficients, reference kind,
@@ -210,9 +322,7 @@ def _control(member, s, t, memory, ext_tau, dt, first):
     """
     ctrl, g, nominal, ref_kind, ref = member
     x, y, cos_th, sin_th, v, omega = s
-    x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(ref_kind, ref, t)
-    e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, cos_th, sin_th, c_r, s_r)
-    e3 = angle_of(s3, c3)
+    e1, e2, c3, s3, e3, v_r, w_r, v_r_dot, w_r_dot = _errors(ref_kind, ref, t, s)
     if ctrl == TORQUE:
         return ext_tau[0], ext_tau[1], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
     v_c, w_c, v_c_dot, w_c_dot = kinematic_command(
@@ -264,22 +374,39 @@ def _control(member, s, t, memory, ext_tau, dt, first):
 
 
 @jit
-def _rk4(s, cos_th, sin_th, tau_r, tau_l, coef, dt):
+def _wheel_torques_at(v, w, tau, load, coef):
+    """The torques the wheels receive at speeds (v, w): the held ``tau`` = (tau_R, tau_L), plus
+    the disturbance and minus the friction of ``load`` = (on, tau_d,R, tau_d,L, b, c, omega_s)
+    (:mod:`wmr_gym.realism`); exactly ``tau`` when ``on`` is False (the ideal model)."""
+    on, d_r, d_l, viscous, coulomb, smoothing = load
+    if not on:
+        return tau
+    w_r, w_l = wheel_speeds(v, w, coef[COEF.wheel_radius], 0.5 * coef[COEF.track_width])
+    return (
+        tau[0] + d_r - friction_torque(w_r, viscous, coulomb, smoothing),
+        tau[1] + d_l - friction_torque(w_l, viscous, coulomb, smoothing),
+    )
+
+
+@jit
+def _rk4(s, cos_th, sin_th, tau, load, coef, dt):
     """One classical Runge-Kutta step of the plant state tuple ``s`` = (x, y, theta, v, omega)
-    under held torques; the first stage reuses the sample's cos(theta), sin(theta)."""
+    under the held torques ``tau`` and the wheel ``load`` (:func:`_wheel_torques_at`, evaluated
+    at every stage); the first stage reuses the sample's cos(theta), sin(theta)."""
     x, y, th, v, w = s
     h = 0.5 * dt
     a1, b1, c1 = posture_rate(cos_th, sin_th, v, w, coef[COEF.com_offset])
-    d1, f1 = velocity_rate(v, w, tau_r, tau_l, coef)
-    a2, b2, c2, d2, f2 = state_rate(
-        x + h * a1, y + h * b1, th + h * c1, v + h * d1, w + h * f1, tau_r, tau_l, coef
-    )
-    a3, b3, c3, d3, f3 = state_rate(
-        x + h * a2, y + h * b2, th + h * c2, v + h * d2, w + h * f2, tau_r, tau_l, coef
-    )
-    a4, b4, c4, d4, f4 = state_rate(
-        x + dt * a3, y + dt * b3, th + dt * c3, v + dt * d3, w + dt * f3, tau_r, tau_l, coef
-    )
+    tr, tl = _wheel_torques_at(v, w, tau, load, coef)
+    d1, f1 = velocity_rate(v, w, tr, tl, coef)
+    x2, y2, th2, v2, w2 = x + h * a1, y + h * b1, th + h * c1, v + h * d1, w + h * f1
+    tr, tl = _wheel_torques_at(v2, w2, tau, load, coef)
+    a2, b2, c2, d2, f2 = state_rate(x2, y2, th2, v2, w2, tr, tl, coef)
+    x3, y3, th3, v3, w3 = x + h * a2, y + h * b2, th + h * c2, v + h * d2, w + h * f2
+    tr, tl = _wheel_torques_at(v3, w3, tau, load, coef)
+    a3, b3, c3, d3, f3 = state_rate(x3, y3, th3, v3, w3, tr, tl, coef)
+    x4, y4, th4, v4, w4 = x + dt * a3, y + dt * b3, th + dt * c3, v + dt * d3, w + dt * f3
+    tr, tl = _wheel_torques_at(v4, w4, tau, load, coef)
+    a4, b4, c4, d4, f4 = state_rate(x4, y4, th4, v4, w4, tr, tl, coef)
     q = dt / 6.0
     return (
         x + q * (a1 + 2.0 * (a2 + a3) + a4),
@@ -401,6 +528,15 @@ def advance_member(m, i, ms, j, horizon, traj):
     member = (m.controller, m.gains[i], m.nominal[i], m.ref_kind[i], m.ref[i])
     limit = m.torque_limit[i]
     plant = m.plant[i]
+    rz = m.realism[i]
+    seed = m.noise_seed[i]
+    realistic = rz[REALISM.active] != 0.0
+    noisy = realistic and _noisy(rz)
+    loaded = realistic and (
+        rz[REALISM.viscous] > 0.0 or rz[REALISM.coulomb] > 0.0 or rz[REALISM.disturbance_kind] > 0
+    )
+    friction = (rz[REALISM.viscous], rz[REALISM.coulomb], rz[REALISM.smoothing])
+    load = (False, 0.0, 0.0, 0.0, 0.0, 1.0)  # the ideal model's: nothing added to the wheels
     dt = horizon.dt
     n_steps = horizon.n_steps
     x, y, th, v, w = load_state(state)
@@ -409,12 +545,27 @@ def advance_member(m, i, ms, j, horizon, traj):
         t = k * dt
         cos_th = math.cos(th)
         sin_th = math.sin(th)
+        true = (x, y, cos_th, sin_th, v, w)
+        seen = true
+        if noisy:  # the controller sees measurements (DESIGN.md section 6)
+            xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
+            seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
         tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = _control(
-            member, (x, y, cos_th, sin_th, v, w), t, memory, ext_tau, dt, k == 0
+            member, seen, t, memory, ext_tau, dt, k == 0
         )
+        if noisy:  # the metrics measure the true errors
+            e1, e2, _, _, e3, _, _, _, _ = _errors(member[3], member[4], t, true)
+            z1, z2 = v_c - v, w_c - w
         tau_r = min(max(tau_r, -limit), limit)
         tau_l = min(max(tau_l, -limit), limit)
-        if not (abs(tau_r) < math.inf and abs(tau_l) < math.inf):
+        if realistic:
+            tau_r, tau_l = _actuate((tau_r, tau_l), (v, w), rz, plant, ms.delayed[j], k)
+            if loaded:
+                d_r, d_l = _disturbance(rz, seed, k, dt, ms.disturbance[j])
+                load = (True, d_r, d_l, friction[0], friction[1], friction[2])
+        if not (abs(tau_r) < math.inf and abs(tau_l) < math.inf) or not (
+            tau_r * tau_r + tau_l * tau_l < math.inf  # the energy integral stays finite
+        ):
             acc[ACC.diverged] = 1.0
             break
         sample = (e1, e2, e3, z1, z2, tau_r, tau_l)
@@ -429,7 +580,7 @@ def advance_member(m, i, ms, j, horizon, traj):
             row[COLUMN.z1], row[COLUMN.z2] = z1, z2
             row[COLUMN.v_c], row[COLUMN.omega_c] = v_c, w_c
         if k < n_steps:
-            nxt = _rk4((x, y, th, v, w), cos_th, sin_th, tau_r, tau_l, plant, dt)
+            nxt = _rk4((x, y, th, v, w), cos_th, sin_th, (tau_r, tau_l), load, plant, dt)
             if not _within_bounds(nxt):
                 acc[ACC.diverged] = 1.0
                 break
@@ -464,7 +615,8 @@ def _rollout_all(m, state0, horizon, out):
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(state0.shape[0]):
         member = np.int64(i)  # one callee signature (see _advance_all)
-        ms = new_member_state(state0[member : member + 1], horizon.n_steps)
+        delay = int(m.realism[member, REALISM.delay])
+        ms = new_member_state(state0[member : member + 1], horizon.n_steps, delay)
         ms.k1[0] = horizon.n_steps + 1
         advance_member(m, member, ms, 0, horizon, out.traj[member] if record else no_traj)
         _finish_member(ms, horizon, out, member)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .params import RobotParams
+from .realism import Realism
 from .references import (
     CircleReference,
     FigureEightReference,
@@ -29,9 +30,12 @@ class Scenario:
         initial_posture: (x [m], y [m], theta [rad]) of the tracked point at t = 0.
         duration: horizon [s].
         initial_velocity: (v [m/s], omega [rad/s]) at t = 0.
-        plant: the simulated robot's parameters (the controllers use these too unless a caller
-            passes separate nominal parameters).
+        plant: the robot's parameters as designed: the controllers' model unless a caller
+            passes separate nominal parameters, and the simulated robot unless ``realism``
+            mismatches it.
         description: one line for listings.
+        realism: friction, disturbance, sensor noise, actuator delay, wheel speed limit and
+            model mismatch (:class:`~wmr_gym.realism.Realism`); all off by default.
     """
 
     name: str
@@ -41,6 +45,7 @@ class Scenario:
     initial_velocity: tuple[float, float] = (0.0, 0.0)
     plant: RobotParams = field(default_factory=RobotParams.paper)
     description: str = ""
+    realism: Realism = field(default_factory=Realism)
 
     def __post_init__(self) -> None:
         positive("duration", self.duration, "s")
@@ -49,6 +54,8 @@ class Scenario:
         finite_vector("initial_velocity", self.initial_velocity, 2, "numbers (v, omega)")
         if not isinstance(self.plant, RobotParams):
             raise ValueError(f"plant must be a RobotParams, got {self.plant!r}")
+        if not isinstance(self.realism, Realism):
+            raise ValueError(f"realism must be a Realism, got {self.realism!r}")
 
     def initial_state(self) -> np.ndarray:
         """(x, y, theta, v, omega) at t = 0."""

@@ -101,7 +101,8 @@ def build_batch(
     nominal: RobotParams | None = None,
 ) -> Batch:
     """Kernel inputs for member i = (gains[i], scenarios[i]); ``nominal`` is the controller's
-    model of the robot (default: each scenario's plant)."""
+    model of the robot (default: each scenario's plant as designed; the simulated plant is the
+    one its realism options build, :meth:`~wmr_gym.realism.Realism.plant`)."""
     ctrl = controller_kind(controller)
     dt = validate_dt(dt)
     limit = validate_torque_limit(torque_limit)
@@ -112,8 +113,12 @@ def build_batch(
     g = pad_gains(gains)
     if g.shape[0] != len(scenarios):
         raise ValueError(f"{g.shape[0]} gain rows for {len(scenarios)} scenarios")
-    plant = np.array([s.plant.coefficients() for s in scenarios])
-    nom = plant.copy() if nominal is None else np.tile(nominal.coefficients(), (len(scenarios), 1))
+    plant = np.array([s.realism.plant(s.plant).coefficients() for s in scenarios])
+    nom = (
+        np.array([s.plant.coefficients() for s in scenarios])
+        if nominal is None
+        else np.tile(nominal.coefficients(), (len(scenarios), 1))
+    )
     members = kernel.Members(
         controller=ctrl,
         gains=g,
@@ -122,6 +127,8 @@ def build_batch(
         ref_kind=np.array([reference_kind(s.reference) for s in scenarios], dtype=np.int64),
         ref=np.array([s.reference.to_array() for s in scenarios]),
         torque_limit=np.full(len(scenarios), limit),
+        realism=np.array([s.realism.to_array() for s in scenarios]),
+        noise_seed=np.array([s.realism.seed for s in scenarios], dtype=np.uint64),
     )
     return Batch(
         members=members,

@@ -24,6 +24,7 @@ from .. import kernel
 from .._jit import bind
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
+from ..realism import REALISM
 from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
 from ..validation import finite_vector, one_of, positive, whole_steps
@@ -205,7 +206,8 @@ class RobotBatch:
         self.n_decisions = -(-b.n_steps // cfg.n_sub)
         self.members = b.members  # actions write the gains in force into members.gains in place
         self.gains = b.members.gains
-        self.member_state = kernel.new_member_state(b.state0, b.n_steps)
+        max_delay = int(b.members.realism[:, REALISM.delay].max())
+        self.member_state = kernel.new_member_state(b.state0, b.n_steps, max_delay)
         self.state = self.member_state.state
         self.n_obs = len(observation_names(cfg.gains_mode))
         self.episodes = Episodes(
@@ -252,6 +254,8 @@ class RobotBatch:
         ms.acc[members] = kernel.new_accumulators(1)
         ms.k0[members] = 0
         ms.k1[members] = 0
+        ms.disturbance[members] = 0.0
+        ms.delayed[members] = 0.0
         self.episodes.values[members, VALUE.capped_cost] = 0.0
         self.episodes.decision[members] = 0
         if self.centre_gains is not None:
