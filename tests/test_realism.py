@@ -1,0 +1,272 @@
+"""Realism options, each against an independent expectation: analytic solutions for a disturbance
+and for viscous friction, the energy balance with friction and a disturbance, the speed limit,
+the delay's exact shift, the noise statistics, mismatch in the plant alone, and seeded noise
+that does not depend on the batch layout. With every option off nothing changes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wmr_gym import LineReference, RobotParams, Scenario, get_scenario, kernel, rollout, simulate
+from wmr_gym.controllers import BacksteppingGains, PIDGains
+from wmr_gym.realism import REALISM, STREAM, Realism, normal_draw
+from wmr_gym.simulation import build_batch
+
+PAPER = RobotParams.paper()
+J = PAPER.mass * PAPER.com_offset**2 + PAPER.inertia  # m a^2 + I
+
+
+def open_loop_states(realism, state0, torques, dt, n_steps, plant=PAPER):
+    """States (n_steps + 1, 5) of the kernel's plant in torque mode under the per-sample wheel
+    torque commands ``torques`` (n_steps, 2), one sample per call (the envs' path)."""
+    sc = Scenario(
+        "open-loop",
+        LineReference(),
+        tuple(state0[:3]),
+        duration=n_steps * dt,
+        initial_velocity=tuple(state0[3:]),
+        plant=plant,
+        realism=realism,
+    )
+    b = build_batch([sc], "torque", np.zeros((1, 1)), dt=dt)
+    ms = kernel.new_member_state(b.state0, n_steps, realism.delay)
+    out = np.empty((n_steps + 1, 5))
+    out[0] = ms.state[0]
+    for k in range(n_steps):
+        ms.ext_tau[0] = torques[k]
+        ms.k0[0], ms.k1[0] = k, k + 1
+        kernel.advance_batch_serial(b.members, ms, b.horizon)
+        out[k + 1] = ms.state[0]
+    assert ms.acc[0, kernel.ACC.diverged] == 0.0
+    return out
+
+
+def test_default_realism_is_off_and_changes_no_bit():
+    assert not Realism().active
+    base = get_scenario("circle", duration=2.0)
+    same = base.with_options(realism=Realism(smoothing=0.3, cutoff=5.0, seed=9))
+    for controller in ("backstepping", "pid"):
+        a = simulate(base, controller, torque_limit=0.3)
+        b = simulate(same, controller, torque_limit=0.3)
+        assert a.data.tobytes() == b.data.tobytes()
+
+
+def test_constant_disturbance_on_a_robot_at_rest_gives_the_analytic_acceleration():
+    """Equal disturbance torques d on both wheels, no command: v_dot = 2 d / (m r), omega stays
+    0 (RK4 is exact on this linear motion); unequal ones start omega_dot = L (dR - dL) / (2 r J)."""
+    d, dt, n = 0.01, 1e-3, 500
+    realism = Realism(disturbance="constant", disturbance_torque=(d, d))
+    states = open_loop_states(realism, [0.0, 0.0, 0.4, 0.0, 0.0], np.zeros((n, 2)), dt, n)
+    t = np.arange(n + 1) * dt
+    np.testing.assert_allclose(
+        states[:, 3], 2 * d / (PAPER.mass * PAPER.wheel_radius) * t, rtol=1e-12
+    )
+    np.testing.assert_array_equal(states[:, 4], 0.0)
+    turning = Realism(disturbance="constant", disturbance_torque=(d, -d))
+    states = open_loop_states(turning, [0.0, 0.0, 0.0, 0.0, 0.0], np.zeros((1, 2)), 1e-6, 1)
+    omega_dot = PAPER.track_width * 2 * d / (2 * PAPER.wheel_radius * J)
+    assert states[1, 4] / 1e-6 == pytest.approx(omega_dot, rel=1e-6)
+
+
+def test_a_step_disturbance_starts_at_its_step_time():
+    d, dt, n = 0.01, 1e-3, 400
+    realism = Realism(disturbance="step", disturbance_torque=(d, d), step_time=0.2)
+    states = open_loop_states(realism, [0.0, 0.0, 0.0, 0.0, 0.0], np.zeros((n, 2)), dt, n)
+    t = np.arange(n + 1) * dt
+    expected = 2 * d / (PAPER.mass * PAPER.wheel_radius) * np.maximum(t - 0.2, 0.0)
+    np.testing.assert_allclose(states[:, 3], expected, rtol=1e-9, atol=1e-15)
+
+
+def test_viscous_friction_alone_decays_the_speed_exponentially():
+    """Straight motion (omega = 0), each wheel at v / r: v_dot = -2 b v / (m r^2)."""
+    b, dt, n = 2e-4, 1e-3, 2000
+    states = open_loop_states(Realism(viscous=b), [0, 0, 0, 1.0, 0.0], np.zeros((n, 2)), dt, n)
+    rate = 2 * b / (PAPER.mass * PAPER.wheel_radius**2)
+    t = np.arange(n + 1) * dt
+    np.testing.assert_allclose(states[:, 3], np.exp(-rate * t), rtol=1e-9)
+    assert states[-1, 3] < 0.5  # the decay is exercised
+
+
+def test_coulomb_friction_is_smoothed_by_tanh():
+    """A wheel speed far above omega_s feels almost the full Coulomb torque c: the robot
+    decelerates at about 2 c / (m r) at first."""
+    c, dt = 1e-3, 1e-4
+    states = open_loop_states(
+        Realism(coulomb=c, smoothing=0.1), [0, 0, 0, 1.0, 0.0], np.zeros((1, 2)), dt, 1
+    )
+    decel = (states[0, 3] - states[1, 3]) / dt
+    expected = 2 * c * math.tanh(1.0 / PAPER.wheel_radius / 0.1) / (PAPER.mass * PAPER.wheel_radius)
+    assert decel == pytest.approx(expected, rel=1e-6)
+
+
+def test_the_speed_limit_caps_the_wheel_speed():
+    """Full torque forward: without the limit the wheels pass omega_max within the run, with it
+    they approach it from below (back-EMF)."""
+    limit, dt, n = 50.0, 1e-3, 3000
+    torques = np.full((n, 2), 0.05)
+    free = open_loop_states(Realism(), [0, 0, 0, 0, 0], torques, dt, n)
+    capped = open_loop_states(Realism(speed_limit=limit), [0, 0, 0, 0, 0], torques, dt, n)
+    wheel = lambda s: s[:, 3] / PAPER.wheel_radius  # noqa: E731  (omega = 0: both wheels alike)
+    assert wheel(free).max() > 2 * limit
+    assert wheel(capped).max() < limit and wheel(capped)[-1] > 0.99 * limit
+
+
+def test_the_delay_shifts_the_torque_sequence_by_exactly_d_samples():
+    dt, n, d = 1e-3, 300, 7
+    rng = np.random.default_rng(0)
+    torques = rng.uniform(-0.05, 0.05, size=(n, 2))
+    shifted = np.vstack([np.zeros((d, 2)), torques[:-d]])
+    delayed = open_loop_states(Realism(delay=d), [0.1, 0.2, 0.3, 0.5, 0.1], torques, dt, n)
+    direct = open_loop_states(Realism(), [0.1, 0.2, 0.3, 0.5, 0.1], shifted, dt, n)
+    np.testing.assert_array_equal(delayed, direct)
+
+
+def test_measurements_have_the_mean_and_spread_of_their_settings():
+    sigma = (0.01, 0.02, 0.005, 0.03, 0.04)
+    rz = Realism(sensor_noise=sigma, seed=5).to_array()
+    state = (1.0, -2.0, 0.5, 1.4, 0.2)
+    draws = np.array([kernel.measure(state, rz, np.uint64(5), k) for k in range(20000)])
+    error = draws - np.array(state)
+    assert np.all(np.abs(error.mean(axis=0)) < 4 * np.array(sigma) / math.sqrt(20000))
+    np.testing.assert_allclose(error.std(axis=0), sigma, rtol=0.03)
+    corr = np.corrcoef(error.T)
+    assert np.max(np.abs(corr - np.eye(5))) < 0.05  # independent streams
+    lag = np.corrcoef(error[:-1, 0], error[1:, 0])[0, 1]
+    assert abs(lag) < 0.05  # white in time
+
+
+def test_band_limited_disturbance_has_its_variance_and_correlation_time():
+    """The AR(1) sequence: stationary std sigma, lag-one correlation exp(-2 pi f_c dt)."""
+    sigma, cutoff, dt, n = 0.02, 2.0, 1e-3, 40000
+    rz = Realism(disturbance="noise", disturbance_torque=(sigma, sigma), cutoff=cutoff).to_array()
+    last = np.zeros(2)
+    seq = np.array([kernel._disturbance(rz, np.uint64(3), k, dt, last) for k in range(n)])
+    alpha = math.exp(-2 * math.pi * cutoff * dt)
+    assert seq[:, 0].std() == pytest.approx(sigma, rel=0.15)
+    assert np.corrcoef(seq[:-1, 0], seq[1:, 0])[0, 1] == pytest.approx(alpha, abs=2e-3)
+    assert abs(np.corrcoef(seq[:, 0], seq[:, 1])[0, 1]) < 0.1
+
+
+def test_the_controller_sees_measurements_and_the_metrics_the_true_state():
+    noisy = get_scenario("paper-origin", duration=1.0).with_options(
+        realism=Realism(sensor_noise=(0.01, 0.01, 0.01, 0.0, 0.0), seed=1)
+    )
+    clean = simulate(get_scenario("paper-origin", duration=1.0), "backstepping")
+    traj = simulate(noisy, "backstepping")
+    assert not np.array_equal(traj["tau_r"], clean["tau_r"])  # the control reacts to noise
+    ref = noisy.reference(traj["t"])
+    dx, dy = ref[:, 0] - traj["x"], ref[:, 1] - traj["y"]
+    c, s = np.cos(traj["theta"]), np.sin(traj["theta"])
+    np.testing.assert_allclose(traj["e1"], c * dx + s * dy, atol=1e-12)  # true, not measured
+    np.testing.assert_allclose(traj["z1"], traj["v_c"] - traj["v"], atol=1e-12)
+
+
+def test_mismatch_changes_the_plant_and_not_the_controller():
+    f = (0.2, -0.1, 0.05, 0.1, -0.2)
+    sc = get_scenario("circle").with_options(realism=Realism(mismatch=f))
+    b = build_batch([sc], "backstepping", BacksteppingGains.paper().to_array()[None, :])
+    built = RobotParams(
+        mass=0.5 * 1.2, inertia=4.5e-4 * 0.9, wheel_radius=0.0194 * 1.05, track_width=0.25 * 1.1,
+        com_offset=0.03 * 0.8,
+    )  # fmt: skip
+    np.testing.assert_allclose(b.members.plant[0], built.coefficients(), rtol=1e-15)
+    np.testing.assert_array_equal(b.members.nominal[0], PAPER.coefficients())
+    assert b.members.realism[0, REALISM.active] == 0.0  # mismatch needs no realistic path
+    mismatched = simulate(sc.with_options(duration=2.0), "backstepping")
+    explicit = simulate(
+        sc.with_options(duration=2.0, realism=Realism(), plant=built), "backstepping", nominal=PAPER
+    )
+    np.testing.assert_array_equal(mismatched.data, explicit.data)
+
+
+def _energy(p, v, w):
+    return 0.5 * p.mass * v**2 + 0.5 * (p.mass * p.com_offset**2 + p.inertia) * w**2
+
+
+def _work_terms(traj, friction_of, disturbance):
+    """(wheel work, friction work, disturbance work) [J] of a recorded run: held torques times
+    the trapezoid mean of the wheel speeds over each interval, friction by the trapezoid rule."""
+    dt, v, w = traj.dt, traj["v"], traj["omega"]
+    r, half = PAPER.wheel_radius, 0.5 * PAPER.track_width
+    wheels = np.stack([(v + half * w) / r, (v - half * w) / r])
+    mean_speed = 0.5 * (wheels[:, :-1] + wheels[:, 1:])
+    applied = np.stack([traj["tau_r"], traj["tau_l"]])[:, :-1]
+    friction_power = np.sum(friction_of(wheels) * wheels, axis=0)
+    return (
+        dt * np.sum(applied * mean_speed),
+        0.5 * dt * np.sum(friction_power[:-1] + friction_power[1:]),
+        dt * np.sum(np.asarray(disturbance)[:, None] * mean_speed),
+    )
+
+
+@pytest.mark.parametrize("controller", ["backstepping", "pid"])
+def test_energy_balance_with_friction_and_a_disturbance_converges_with_dt(controller):
+    """E(t_N) - E(0) = wheel work - friction work + disturbance work; the residual of the
+    quadratures shrinks as dt^2."""
+    b, c, ws, d = 2e-4, 5e-4, 0.5, (0.004, -0.002)
+    realism = Realism(
+        viscous=b, coulomb=c, smoothing=ws, disturbance="constant", disturbance_torque=d
+    )
+    sc = get_scenario("circle", duration=1.0).with_options(realism=realism)
+    residuals = []
+    for dt in (1e-3, 5e-4):
+        traj = simulate(sc, controller, torque_limit=0.3, dt=dt)
+        assert not traj.diverged
+        wheel, friction, disturbance = _work_terms(
+            traj, lambda omega: b * omega + c * np.tanh(omega / ws), d
+        )
+        assert friction > 0 and abs(disturbance) > 0
+        change = _energy(PAPER, traj["v"][-1], traj["omega"][-1]) - _energy(
+            PAPER, traj["v"][0], traj["omega"][0]
+        )
+        residuals.append(abs(change - (wheel - friction + disturbance)))
+        assert residuals[-1] < 1e-3 * (abs(wheel) + friction + abs(disturbance))
+    assert 3 < residuals[0] / residuals[1] < 5  # dt^2
+
+
+def test_seeded_noise_does_not_depend_on_batch_size_position_threads_or_build():
+    realism = Realism(sensor_noise=(0.01, 0.01, 0.01, 0.02, 0.02), disturbance="noise",
+                      disturbance_torque=(0.005, 0.005), seed=42)  # fmt: skip
+    noisy = get_scenario("figure-eight", duration=1.0).with_options(realism=realism)
+    gains = PIDGains.paper().to_array()
+    alone = rollout(noisy, "pid", gains)
+    others = [get_scenario("figure-eight", duration=1.0).with_options(
+        realism=Realism(sensor_noise=(0.01,) * 5, seed=s)) for s in (1, 2, 3, 4)]  # fmt: skip
+    batch = [*others[:2], noisy, *others[2:]]
+    b = build_batch(batch, "pid", np.tile(gains, (len(batch), 1)))
+    outs = []
+    for run in (kernel.rollout_batch, kernel.rollout_batch_serial):
+        out = kernel.RolloutOutput(
+            np.empty((len(batch), kernel.N_METRICS)),
+            np.zeros(len(batch), np.int64),
+            np.empty((0, 0, kernel.N_COLUMNS)),
+        )
+        run(b.members, b.state0, b.horizon, out)
+        outs.append(out.metrics[2])
+    for name, i in kernel.METRIC._asdict().items():
+        assert outs[0][i] == outs[1][i] == float(alone[name][0]), name
+    assert normal_draw(np.uint64(42), STREAM.x, 10) == normal_draw(np.uint64(42), STREAM.x, 10)
+    assert normal_draw(np.uint64(42), STREAM.x, 10) != normal_draw(np.uint64(43), STREAM.x, 10)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"speed_limit": 0.0}, r"speed_limit must be finite and > 0 rad/s, got 0\.0"),
+        ({"viscous": -1.0}, r"viscous must be finite and >= 0 N m s/rad, got -1\.0"),
+        ({"disturbance": "gusts"}, r"unknown disturbance 'gusts'; allowed: none, constant"),
+        ({"delay": 1.5}, r"delay must be a whole number of samples in \[0, 1000\], got 1\.5"),
+        ({"delay": 5000}, r"delay must be a whole number .* got 5000"),
+        ({"mismatch": (0.1, -1.0, 0, 0, 0)}, r"mismatch fractions must be > -1"),
+        ({"sensor_noise": (0.1, 0.1)}, r"sensor_noise must be 5 numbers"),
+        ({"sensor_noise": (0.1, -0.1, 0, 0, 0)}, r"sensor_noise must be 5 standard deviations"),
+        ({"seed": -1}, r"seed must be an integer in \[0, 2\*\*63\), got -1"),
+        ({"disturbance": "noise", "disturbance_torque": (-0.1, 0.1)}, r"standard deviation"),
+    ],
+)
+def test_bad_realism_options_raise_naming_them(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Realism(**kwargs)
