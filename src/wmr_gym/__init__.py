@@ -7,6 +7,7 @@ from .cost import CostWeights, cost_from_metrics, mean_cost
 from .dynamics import jacobian, linearize
 from .metrics import compute_metrics
 from .params import RobotParams
+from .realism import Realism
 from .references import (
     CircleReference,
     FigureEightReference,
@@ -14,6 +15,7 @@ from .references import (
     Reference,
     SinusoidReference,
 )
+from .scenario_sets import ScenarioSet, scenario_set
 from .scenarios import SCENARIOS, Scenario, get_scenario
 from .simulation import Trajectory, rollout, rollout_many, simulate
 
@@ -28,9 +30,11 @@ __all__ = [
     "Gains",
     "LineReference",
     "PIDGains",
+    "Realism",
     "Reference",
     "RobotParams",
     "Scenario",
+    "ScenarioSet",
     "SinusoidReference",
     "Trajectory",
     "compute_metrics",
@@ -42,5 +46,6 @@ __all__ = [
     "linearize",
     "rollout",
     "rollout_many",
+    "scenario_set",
     "simulate",
 ]
