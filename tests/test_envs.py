@@ -382,6 +382,12 @@ def test_make_vec_returns_the_native_vector_env():
         ),
         (GAINS_ID, {"controller": "pid", "max_episode_steps": 7}, 30),
         (TORQUE_ID, {"scenario": "circle", "max_episode_steps": 25}, 80),
+        (TORQUE_ID, {"scenario_set": "realistic", "max_episode_steps": 25}, 80),
+        (
+            GAINS_ID,
+            {"controller": "pid", "scenario_set": "mismatch-20", "max_episode_steps": 7},
+            30,
+        ),
     ],
 )
 def test_vector_env_matches_single_envs_step_for_step_with_autoreset(env_id, kwargs, steps):

@@ -255,7 +255,8 @@ def measure(s, rz, seed, k):
 
 
 @jit
-def _noisy(rz):
+def noisy(rz):
+    """Whether a realism row ``rz`` adds sensor noise."""
     return (
         rz[REALISM.noise_x] > 0.0
         or rz[REALISM.noise_y] > 0.0
@@ -531,7 +532,7 @@ def advance_member(m, i, ms, j, horizon, traj):
     rz = m.realism[i]
     seed = m.noise_seed[i]
     realistic = rz[REALISM.active] != 0.0
-    noisy = realistic and _noisy(rz)
+    noisy_sensors = realistic and noisy(rz)
     loaded = realistic and (
         rz[REALISM.viscous] > 0.0 or rz[REALISM.coulomb] > 0.0 or rz[REALISM.disturbance_kind] > 0
     )
@@ -547,13 +548,13 @@ def advance_member(m, i, ms, j, horizon, traj):
         sin_th = math.sin(th)
         true = (x, y, cos_th, sin_th, v, w)
         seen = true
-        if noisy:  # the controller sees measurements (DESIGN.md section 6)
+        if noisy_sensors:  # the controller sees measurements (DESIGN.md section 6)
             xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
             seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
         tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = _control(
             member, seen, t, memory, ext_tau, dt, k == 0
         )
-        if noisy:  # the metrics measure the true errors
+        if noisy_sensors:  # the metrics measure the true errors
             e1, e2, _, _, e3, _, _, _, _ = _errors(member[3], member[4], t, true)
             z1, z2 = v_c - v, w_c - w
         tau_r = min(max(tau_r, -limit), limit)

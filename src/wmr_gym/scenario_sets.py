@@ -44,6 +44,7 @@ TRAIN_FAMILIES = ("line", "sinusoid")
 HELD_OUT_FAMILIES = ("line", "sinusoid", "circle", "figure-eight")
 DURATION = 20.0  # s
 MAX_VARIANTS = 100_000
+MAX_REALISTIC_DELAY = 3  # samples
 
 
 def _reference(family: str, rng: np.random.Generator):
@@ -83,7 +84,7 @@ def _realism(name: str, rng: np.random.Generator) -> Realism:
         disturbance="noise",
         disturbance_torque=(sigma, sigma),
         cutoff=1.0,
-        delay=int(rng.integers(0, 4)),
+        delay=int(rng.integers(0, MAX_REALISTIC_DELAY + 1)),
         speed_limit=150.0,
         seed=seed,
     )
@@ -112,6 +113,11 @@ class ScenarioSet:
             or self.seed < 0
         ):
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+    @property
+    def max_delay(self) -> int:
+        """The longest actuator delay of any variant [samples]."""
+        return MAX_REALISTIC_DELAY if self.name == "realistic" else 0
 
     @property
     def families(self) -> tuple[str, ...]:

@@ -14,7 +14,7 @@ an episode's undiscounted return is ``-cost_from_metrics(info["metrics"])``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,6 +25,7 @@ from .._jit import bind
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..realism import REALISM
+from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
 from ..validation import finite_vector, one_of, positive, whole_steps
@@ -147,6 +148,42 @@ def start_posture(
     return posture
 
 
+RESET_OPTIONS = ("scenario", "scenario_set", "initial_posture")
+
+
+def check_reset_options(options: Any) -> dict[str, Any]:
+    """``reset``'s options as a dict; ValueError for anything but a mapping of known options,
+    or for a scenario and a scenario set at once."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(
+            f"options must be a dict of reset options ({', '.join(RESET_OPTIONS)}), got {options!r}"
+        )
+    unknown = sorted(str(k) for k in set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {', '.join(unknown)}; allowed: {', '.join(RESET_OPTIONS)}"
+        )
+    if "scenario" in options and "scenario_set" in options:
+        raise ValueError("options 'scenario' and 'scenario_set' exclude each other; give one")
+    return dict(options)
+
+
+def resolve_scenario_set(value: Any) -> ScenarioSet | None:
+    """None, a ScenarioSet, or a set name (its training split, seed 0)."""
+    if value is None or isinstance(value, ScenarioSet):
+        return value
+    if isinstance(value, str):
+        return ScenarioSet(value, "train")
+    raise ValueError(f"scenario_set must be a set name, a ScenarioSet or None, got {value!r}")
+
+
+def draw_variant(scenario_set: ScenarioSet, rng: np.random.Generator) -> Scenario:
+    """An episode's variant of ``scenario_set``, chosen by one draw from ``rng``."""
+    return scenario_set.variant(int(rng.integers(0, 2**63 - 1)))
+
+
 def resolve_scenarios(scenario: Any, count: int) -> list[Scenario]:
     """``count`` scenarios from one name/Scenario or a sequence of ``count`` of them."""
     if isinstance(scenario, (str, Scenario)):
@@ -174,9 +211,11 @@ class RobotBatch:
         *,
         parallel: bool,
         max_steps: int | None = None,
+        max_delay: int = 0,
     ):
         self.config = config
         self.max_steps = max_steps
+        self.max_delay = max_delay
         self._decide = decide if parallel else decide_serial
         cls = config.gains_class
         self.centre_gains = None if cls is None else cls.denormalize(np.zeros(config.action_size))
@@ -206,7 +245,7 @@ class RobotBatch:
         self.n_decisions = -(-b.n_steps // cfg.n_sub)
         self.members = b.members  # actions write the gains in force into members.gains in place
         self.gains = b.members.gains
-        max_delay = int(b.members.realism[:, REALISM.delay].max())
+        max_delay = max(self.max_delay, int(b.members.realism[:, REALISM.delay].max()))
         self.member_state = kernel.new_member_state(b.state0, b.n_steps, max_delay)
         self.state = self.member_state.state
         self.n_obs = len(observation_names(cfg.gains_mode))
@@ -243,6 +282,29 @@ class RobotBatch:
             self.settings,
             self.actions,
         )
+
+    def set_member(self, i: int, scenario: Scenario) -> None:
+        """Give member ``i`` another scenario of the same horizon (a scenario set's variant),
+        in place; the member must be reset afterwards."""
+        cfg = self.config
+        one = build_batch(
+            [scenario], cfg.controller, np.zeros((1, 0)), torque_limit=cfg.torque_limit, dt=cfg.dt
+        )
+        if one.n_steps != self.n_steps:
+            raise ValueError(
+                f"scenario {scenario.name!r} lasts {scenario.duration} s; the batch's horizon is "
+                f"{self.n_steps * cfg.dt} s"
+            )
+        if scenario.realism.delay > self.member_state.delayed.shape[1]:
+            raise ValueError(
+                f"scenario {scenario.name!r} has an actuator delay of {scenario.realism.delay} "
+                f"samples; this batch has room for {self.member_state.delayed.shape[1]}"
+            )
+        for name in kernel.Members._fields:
+            if name not in ("controller", "gains"):
+                getattr(self.members, name)[i] = getattr(one.members, name)[0]
+        self.batch.state0[i] = one.state0[0]
+        self.scenarios[i] = scenario
 
     def reset_members(self, members: Any, postures: np.ndarray) -> None:
         """Start new episodes for ``members`` (an index array or slice) at ``postures`` (m, 3)

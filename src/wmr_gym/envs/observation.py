@@ -28,8 +28,11 @@ from ..kernel import (
     finalize_metrics,
     kinematic_command,
     load_state,
+    measure,
+    noisy,
 )
 from ..layouts import index_table
+from ..realism import REALISM
 from ..references import reference_frame
 
 TRACKING_NAMES = ("e1", "e2", "sin_e3", "cos_e3", "v", "omega", "v_r", "omega_r")
@@ -122,17 +125,26 @@ def _open_windows(m, ms, ep, horizon, settings, actions):
 
 @jit
 def observe(m, ms, ep, horizon):
-    """Observation of every member at its current state and sample min(k1, n_steps).
+    """Observation of every member at its current state and sample k = min(k1, n_steps).
 
     Writes (e1, e2, sin e3, cos e3, v, omega, v_r, omega_r) and, in gains mode, z1 = v_c - v and
     z2 = omega_c - omega of the kinematic law with the member's gains, into ``ep.obs`` (float32),
-    and the position error sqrt(e1^2 + e2^2) [m] into ``ep.values``.
+    and the true position error sqrt(e1^2 + e2^2) [m] into ``ep.values``. With sensor noise the
+    observation is of the measured state, the very measurement the kernel's controller sees at
+    sample k (:func:`~wmr_gym.kernel.measure`).
     """
     for i in range(ms.state.shape[0]):
-        t = min(ms.k1[i], horizon.n_steps) * horizon.dt
-        x, y, th, v, w = load_state(ms.state[i])
+        k = min(ms.k1[i], horizon.n_steps)
+        t = k * horizon.dt
+        true = load_state(ms.state[i])
+        x, y, th, v, w = true
         x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(m.ref_kind[i], m.ref[i], t)
         e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, math.cos(th), math.sin(th), c_r, s_r)
+        ep.values[i, VALUE.position_error] = math.sqrt(e1 * e1 + e2 * e2)
+        rz = m.realism[i]
+        if rz[REALISM.active] != 0.0 and noisy(rz):
+            x, y, th, v, w = measure(true, rz, m.noise_seed[i], k)
+            e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, math.cos(th), math.sin(th), c_r, s_r)
         row = ep.obs[i]
         row[OBS.e1] = e1
         row[OBS.e2] = e2
@@ -148,7 +160,6 @@ def observe(m, ms, ep, horizon):
             )
             row[OBS.z1] = v_c - v
             row[OBS.z2] = w_c - w
-        ep.values[i, VALUE.position_error] = math.sqrt(e1 * e1 + e2 * e2)
 
 
 @jit

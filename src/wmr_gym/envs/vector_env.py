@@ -15,17 +15,20 @@ from ..cost import CostWeights
 from ..kernel import POSITION, POSTURE
 from ..metrics import metrics_to_dict
 from ..params import COEF
+from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
     RobotBatch,
     check_render_mode,
+    check_reset_options,
+    draw_variant,
     make_config,
+    resolve_scenario_set,
     resolve_scenarios,
     start_posture,
 )
 from .observation import observation_names, observation_space
-from .wmr_env import RESET_OPTIONS
 
 # From this many envs on, the threaded kernel beats the single-threaded one (thread start-up).
 PARALLEL_MIN_ENVS = 16
@@ -81,6 +84,7 @@ class WMRVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         parallel: bool | None = None,
+        scenario_set: str | ScenarioSet | None = None,
     ):
         if (
             isinstance(num_envs, bool)
@@ -121,8 +125,13 @@ class WMRVectorEnv(VectorEnv):
         if parallel is None:
             parallel = self.num_envs >= PARALLEL_MIN_ENVS
         self.parallel = bool(parallel)
+        self.scenario_set = resolve_scenario_set(scenario_set)
         self._robots = RobotBatch(
-            self.config, self.scenarios, parallel=self.parallel, max_steps=self.max_episode_steps
+            self.config,
+            self.scenarios,
+            parallel=self.parallel,
+            max_steps=self.max_episode_steps,
+            max_delay=0 if self.scenario_set is None else self.scenario_set.max_delay,
         )
         self._rngs: list[np.random.Generator] | None = None
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
@@ -170,17 +179,14 @@ class WMRVectorEnv(VectorEnv):
         seed: int | Sequence[int] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        options = {} if options is None else options
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(
-                f"unknown reset option(s) {', '.join(unknown)}; allowed: {', '.join(RESET_OPTIONS)}"
-            )
-        scenarios = (
-            resolve_scenarios(options["scenario"], self.num_envs)
-            if "scenario" in options
-            else self.scenarios
-        )
+        options = check_reset_options(options)
+        if "scenario_set" in options:
+            self.scenario_set = resolve_scenario_set(options["scenario_set"])
+        if "scenario" in options:
+            self.scenario_set = None  # explicit scenarios replace the set
+            scenarios = resolve_scenarios(options["scenario"], self.num_envs)
+        else:
+            scenarios = self.scenarios
         override = options.get("initial_posture")
         if override is not None:
             override = np.asarray(override, dtype=float)
@@ -192,6 +198,8 @@ class WMRVectorEnv(VectorEnv):
                     f"({self.num_envs}, 3), got {np.shape(options['initial_posture'])}"
                 )
         self._seed(seed)
+        if self.scenario_set is not None:  # each member draws its variant from its generator
+            scenarios = [draw_variant(self.scenario_set, rng) for rng in self._rngs]
         noise = self.config.posture_noise
         postures = np.array(
             [
@@ -229,6 +237,11 @@ class WMRVectorEnv(VectorEnv):
         if any_restart:
             r.check_actions(actions, active)  # before any restart draws from the generators
             members = np.flatnonzero(restart)
+            if self.scenario_set is not None:
+                for i in members:
+                    r.set_member(i, draw_variant(self.scenario_set, self._rngs[i]))
+                self.scenarios = r.scenarios
+                self._paths = {}
             noise = self.config.posture_noise
             if np.any(noise > 0):
                 postures = np.array(

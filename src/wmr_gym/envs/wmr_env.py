@@ -13,17 +13,19 @@ from ..cost import CostWeights
 from ..kernel import POSITION
 from ..metrics import metrics_to_dict
 from ..params import COEF
+from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, get_scenario
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
     RobotBatch,
     check_render_mode,
+    check_reset_options,
+    draw_variant,
     make_config,
+    resolve_scenario_set,
     start_posture,
 )
 from .observation import FLAG, VALUE, observation_names, observation_space
-
-RESET_OPTIONS = ("scenario", "initial_posture")
 
 
 class WMREnv(gym.Env):
@@ -177,8 +179,10 @@ class WMREnv(gym.Env):
         initial_posture_noise: Sequence[float] | None = None,
         cost_weights: CostWeights | None = None,
         render_mode: str | None = None,
+        scenario_set: str | ScenarioSet | None = None,
     ):
         check_render_mode(render_mode, self.metadata["render_modes"])
+        self.scenario_set = resolve_scenario_set(scenario_set)
         self.config = make_config(
             controller,
             torque_limit,
@@ -196,7 +200,8 @@ class WMREnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
         self.observation_space = observation_space(self.config.gains_mode)
         self.observation_names = observation_names(self.config.gains_mode)
-        self._robots = RobotBatch(self.config, [self.scenario], parallel=False)
+        max_delay = 0 if self.scenario_set is None else self.scenario_set.max_delay
+        self._robots = RobotBatch(self.config, [self.scenario], parallel=False, max_delay=max_delay)
         self._action_shape = (k,)
         self._ended = True
         self._renderer = None
@@ -229,13 +234,16 @@ class WMREnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        options = {} if options is None else options
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(
-                f"unknown reset option(s) {', '.join(unknown)}; allowed: {', '.join(RESET_OPTIONS)}"
-            )
-        scenario = get_scenario(options.get("scenario", self.scenario))
+        options = check_reset_options(options)
+        if "scenario_set" in options:
+            self.scenario_set = resolve_scenario_set(options["scenario_set"])
+        if "scenario" in options:
+            self.scenario_set = None  # an explicit scenario replaces the set
+            scenario = get_scenario(options["scenario"])
+        elif self.scenario_set is not None:
+            scenario = draw_variant(self.scenario_set, self.np_random)
+        else:
+            scenario = self.scenario
         posture = start_posture(
             scenario, self.np_random, self.config.posture_noise, options.get("initial_posture")
         )
