@@ -40,3 +40,29 @@ def test_more_divergence_costs_more_and_no_divergence_is_the_plain_mean():
     c = mean_cost(m)
     # the mean of 1, 2, 6; then cap + (penalty - cap) f for f = 1/3 and 2/3 of the runs diverged
     np.testing.assert_allclose(c, [3.0, 5e3 + 5e3 / 3, 5e3 + 2 * 5e3 / 3], rtol=1e-12)
+
+
+def test_cvar_is_the_mean_of_the_worst_fraction_and_mean_is_mean_cost():
+    from wmr_gym.cost import risk_cost
+
+    itae = np.array([[1.0, 5.0, 2.0, 9.0], [3.0, 3.0, 3.0, 3.0]])
+    metrics = {
+        "itae_position": itae,
+        "itae_heading": np.zeros_like(itae),
+        "energy": np.zeros_like(itae),
+        "diverged": np.zeros_like(itae, dtype=bool),
+    }
+    np.testing.assert_array_equal(risk_cost(metrics, risk="cvar:0.5"), [7.0, 3.0])
+    np.testing.assert_array_equal(risk_cost(metrics, risk="cvar:0.1"), [9.0, 3.0])  # ceil: 1 run
+    np.testing.assert_array_equal(risk_cost(metrics, risk="mean"), mean_cost(metrics))
+    metrics["diverged"] = np.array([[False, False, False, True], [False] * 4])
+    w = CostWeights()
+    assert risk_cost(metrics, risk="cvar:0.5")[0] == w.cap + (w.diverged_penalty - w.cap) * 0.25
+
+
+@pytest.mark.parametrize("risk", ["cvar:0", "cvar:1.5", "cvar:x", "var:0.1", "", "cvar:nan"])
+def test_bad_risk_measures_raise_naming_them(risk):
+    from wmr_gym.cost import parse_risk
+
+    with pytest.raises(ValueError, match=r"risk must be 'mean' or 'cvar:A' with 0 < A <= 1, got"):
+        parse_risk(risk)

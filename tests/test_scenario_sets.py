@@ -80,3 +80,16 @@ def test_a_whole_set_runs_in_one_batched_call_with_finite_metrics():
 def test_bad_arguments_raise_naming_them(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_variant_i_is_the_same_task_in_every_set():
+    """Only the imperfections differ, so nominal and robust tuning see the same tasks."""
+    for i, (a, b, c) in enumerate(
+        zip(
+            *(scenario_set(name, 10, seed=1) for name in ("nominal", "mismatch-20", "realistic")),
+            strict=True,
+        )
+    ):
+        assert a.reference == b.reference == c.reference, i
+        assert a.initial_posture == b.initial_posture == c.initial_posture, i
+        assert not a.realism.active and c.realism.active

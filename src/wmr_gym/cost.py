@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -81,3 +82,36 @@ def mean_cost(
     return np.where(
         fraction > 0, w.cap + (w.diverged_penalty - w.cap) * fraction, per_run.mean(axis=axis)
     )
+
+
+def parse_risk(risk: str) -> float:
+    """The tail fraction of a risk measure: ``"mean"`` is 1.0, ``"cvar:A"`` is A in (0, 1]."""
+    if risk == "mean":
+        return 1.0
+    if isinstance(risk, str) and risk.startswith("cvar:"):
+        try:
+            alpha = float(risk[len("cvar:") :])
+        except ValueError:
+            alpha = math.nan
+        if 0.0 < alpha <= 1.0:
+            return alpha
+    raise ValueError(f"risk must be 'mean' or 'cvar:A' with 0 < A <= 1, got {risk!r}")
+
+
+def risk_cost(
+    metrics: Mapping[str, np.ndarray], weights: CostWeights | None = None, risk: str = "mean"
+) -> np.ndarray:
+    """Cost of candidates scored on S scenario variants (``metrics`` arrays of shape (P, S)) under
+    a risk measure: ``"mean"`` is :func:`mean_cost`; ``"cvar:A"`` is the conditional value at
+    risk, the mean of the worst ceil(A S) per-run costs. Divergence orders candidates as in
+    :func:`mean_cost`: one that diverges on a fraction f > 0 of the variants costs
+    ``cap + (penalty - cap) f``, more than any that never diverges."""
+    alpha = parse_risk(risk)
+    if alpha == 1.0:
+        return mean_cost(metrics, weights)
+    w = weights or CostWeights()
+    per_run = cost_from_metrics(metrics, w)
+    worst = max(1, math.ceil(alpha * per_run.shape[-1]))
+    tail = np.sort(per_run, axis=-1)[..., -worst:].mean(axis=-1)
+    fraction = np.asarray(metrics["diverged"], dtype=bool).mean(axis=-1)
+    return np.where(fraction > 0, w.cap + (w.diverged_penalty - w.cap) * fraction, tail)

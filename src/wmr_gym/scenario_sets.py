@@ -2,7 +2,8 @@
 randomisation, each with a training split and a disjoint held-out split.
 
 A variant draws, from its own generator (``numpy.random.SeedSequence`` keyed by the set's seed,
-the split and the variant's index, so variant i is the same whatever n is asked for):
+the split and the variant's index, so variant i is the same whatever n is asked for, and the same
+task in every set: only the imperfections differ):
 
 - a reference from a family: the training split draws lines (any heading, 0.5-1.5 m/s) and
   sinusoids; the held-out split draws those two families and also circles and figure-eights,
@@ -132,7 +133,9 @@ class ScenarioSet:
             or not 0 <= index < 2**63
         ):
             raise ValueError(f"variant index must be an integer in [0, 2**63), got {index!r}")
-        key = (SETS.index(self.name), SPLITS.index(self.split), int(index))
+        # The task (reference and start) depends on the split and index only, so that variant i
+        # of every set is the same task, with or without the set's imperfections.
+        key = (SPLITS.index(self.split), int(index))
         rng = np.random.default_rng(np.random.SeedSequence(int(self.seed), spawn_key=key))
         family = self.families[int(rng.integers(len(self.families)))]
         reference = _reference(family, rng)
