@@ -86,7 +86,7 @@ def _open_loop(plant, state0, torques, dt, n_steps):
     out[0] = ms.state[0]
     for k in range(n_steps):
         ms.k0[0], ms.k1[0] = k, k + 1
-        kernel.advance_batch_serial(b.members, ms, b.horizon)
+        kernel.advance_batch_serial(b.members, ms, b.horizon, b.imperfections)
         out[k + 1] = ms.state[0]
     assert ms.acc[0, kernel.ACC.diverged] == 0.0
     return out

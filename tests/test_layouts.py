@@ -116,7 +116,7 @@ def test_pid_memory_slots_hold_the_integrals_and_last_errors_of_the_recorded_run
     b = build_batch([sc], "pid", gains.to_array()[None, :])
     ms = kernel.new_member_state(b.state0, b.n_steps, 0)
     ms.k1[0] = b.n_steps + 1
-    kernel.advance_batch_serial(b.members, ms, b.horizon)
+    kernel.advance_batch_serial(b.members, ms, b.horizon, b.imperfections)
     memory = ms.memory[0]
     dt = traj.dt
     assert memory[kernel.MEMORY.integral_z1] == pytest.approx(np.sum(traj["z1"]) * dt, rel=1e-12)
@@ -181,4 +181,4 @@ def test_batch_loops_are_one_function_compiled_twice():
         assert threaded.py_func.__code__ is serial.py_func.__code__
         assert threaded.targetoptions.get("parallel") and not serial.targetoptions.get("parallel")
         assert threaded.py_func.__qualname__ != serial.py_func.__qualname__  # own cache keys
-    assert len(inspect.signature(kernel.advance_batch.py_func).parameters) == 3
+    assert len(inspect.signature(kernel.advance_batch.py_func).parameters) == 4

@@ -12,7 +12,7 @@ import pytest
 
 from wmr_gym import LineReference, RobotParams, Scenario, get_scenario, kernel, rollout, simulate
 from wmr_gym.controllers import BacksteppingGains, PIDGains
-from wmr_gym.realism import REALISM, STREAM, Realism, normal_draw
+from wmr_gym.realism import STREAM, Realism, normal_draw
 from wmr_gym.simulation import build_batch
 
 PAPER = RobotParams.paper()
@@ -38,7 +38,7 @@ def open_loop_states(realism, state0, torques, dt, n_steps, plant=PAPER):
     for k in range(n_steps):
         ms.ext_tau[0] = torques[k]
         ms.k0[0], ms.k1[0] = k, k + 1
-        kernel.advance_batch_serial(b.members, ms, b.horizon)
+        kernel.advance_batch_serial(b.members, ms, b.horizon, b.imperfections)
         out[k + 1] = ms.state[0]
     assert ms.acc[0, kernel.ACC.diverged] == 0.0
     return out
@@ -174,7 +174,7 @@ def test_mismatch_changes_the_plant_and_not_the_controller():
     )  # fmt: skip
     np.testing.assert_allclose(b.members.plant[0], built.coefficients(), rtol=1e-15)
     np.testing.assert_array_equal(b.members.nominal[0], PAPER.coefficients())
-    assert b.members.realism[0, REALISM.active] == 0.0  # mismatch needs no realistic path
+    assert b.imperfections is None  # mismatch needs no realistic path
     mismatched = simulate(sc.with_options(duration=2.0), "backstepping")
     explicit = simulate(
         sc.with_options(duration=2.0, realism=Realism(), plant=built), "backstepping", nominal=PAPER
@@ -244,7 +244,7 @@ def test_seeded_noise_does_not_depend_on_batch_size_position_threads_or_build():
             np.zeros(len(batch), np.int64),
             np.empty((0, 0, kernel.N_COLUMNS)),
         )
-        run(b.members, b.state0, b.horizon, out)
+        run(b.members, b.state0, b.horizon, out, b.imperfections)
         outs.append(out.metrics[2])
     for name, i in kernel.METRIC._asdict().items():
         assert outs[0][i] == outs[1][i] == float(alone[name][0]), name

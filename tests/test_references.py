@@ -214,7 +214,7 @@ def test_the_compiled_kernel_reports_an_unknown_kind_as_divergence(field):
     out = kernel.RolloutOutput(
         np.empty((1, kernel.N_METRICS)), np.zeros(1, np.int64), np.empty((0, 0, kernel.N_COLUMNS))
     )
-    kernel.rollout_batch_serial(members, b.state0, b.horizon, out)
+    kernel.rollout_batch_serial(members, b.state0, b.horizon, out, None)
     assert out.metrics[0, kernel.METRIC.diverged] == 1.0
     assert np.all(np.isfinite(out.metrics))
     assert out.samples[0] == 0

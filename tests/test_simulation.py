@@ -97,7 +97,7 @@ def test_batched_env_path_in_chunks_equals_simulate():
     for k0 in range(0, b.n_steps + 1, 250):
         k1 = min(k0 + 250, b.n_steps + 1)
         ms.k0[:], ms.k1[:] = k0, k1
-        kernel.advance_batch(b.members, ms, b.horizon)
+        kernel.advance_batch(b.members, ms, b.horizon, b.imperfections)
         for i, traj in enumerate(trajs):
             if k1 <= b.n_steps:  # state at sample k1, before its control
                 np.testing.assert_array_equal(ms.state[i], traj.data[k1, 1:6])
@@ -234,7 +234,7 @@ def test_threaded_and_serial_rollout_builds_write_identical_outputs(record):
             np.full(b.size, -1, dtype=np.int64),
             np.full((b.size if record else 0, rows, kernel.N_COLUMNS), np.nan),
         )
-        run(b.members, b.state0, b.horizon, out)
+        run(b.members, b.state0, b.horizon, out, b.imperfections)
         outs.append(out)
     threaded, serial = outs
     np.testing.assert_array_equal(threaded.metrics, serial.metrics)

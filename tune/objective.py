@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 
 import wmr_gym
-from wmr_gym import CostWeights, cost_from_metrics, mean_cost
+from wmr_gym import CostWeights, cost_from_metrics
 from wmr_gym.controllers import Gains, gains_class
+from wmr_gym.cost import parse_risk, risk_cost
 
 
 @dataclass(frozen=True)
@@ -84,12 +85,15 @@ class Objective:
 
     Args:
         controller: ``"backstepping"`` or ``"pid"``.
-        scenarios: scenario names (see ``wmr_gym.SCENARIOS``); the cost is their mean.
+        scenarios: scenario names (see ``wmr_gym.SCENARIOS``) or Scenarios (a scenario set's
+            variants); the cost aggregates over them.
         torque_limit: per-wheel saturation [N m]; None for none.
         start: the start gains (default: the paper's); frozen gains keep these values.
         freeze: names of the gains held at their start values.
         weights: cost weights (default: ``CostWeights()``, the shared default).
         dt: integration and control period [s].
+        risk: how the per-scenario costs aggregate (:func:`wmr_gym.cost.risk_cost`): ``"mean"``
+            or ``"cvar:A"``, the mean of the worst fraction A.
     """
 
     def __init__(
@@ -102,8 +106,11 @@ class Objective:
         freeze: Sequence[str] = (),
         weights: CostWeights | None = None,
         dt: float = 1e-3,
+        risk: str = "mean",
     ) -> None:
         self.cls = gains_class(controller)
+        parse_risk(risk)
+        self.risk = risk
         self.controller = controller
         self.scenarios = tuple(scenarios)
         if not self.scenarios:
@@ -174,7 +181,7 @@ class Objective:
         ]
         return Evaluation(
             gains=g,
-            cost=mean_cost(metrics, self.weights),
+            cost=risk_cost(metrics, self.weights, self.risk),
             scenario_cost=scenario_cost,
             metrics=metrics,
             objectives=np.stack([p.mean(axis=1) for p in parts], axis=1),

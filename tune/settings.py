@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from wmr_gym import CostWeights
+from wmr_gym import CostWeights, ScenarioSet
 from wmr_gym.controllers import gains_class
 
 from .objective import Objective
@@ -38,6 +38,12 @@ class SearchConfig:
         start_source: ``"paper"`` or the start file's path (for the record).
         dt: integration and control period [s].
         weights: the cost weights (default: the shared ``CostWeights()``).
+        scenario_set: a scenario set's name: the cost aggregates over ``variants`` of its
+            training split (seed ``set_seed``) instead of ``scenarios``, which then holds their
+            names.
+        variants: how many training variants.
+        set_seed: the scenario set's seed.
+        risk: ``"mean"`` or ``"cvar:A"`` (:func:`wmr_gym.cost.risk_cost`).
     """
 
     controller: str
@@ -52,20 +58,31 @@ class SearchConfig:
     start_source: str = "paper"
     dt: float = 1e-3
     weights: CostWeights = field(default_factory=CostWeights)
+    scenario_set: str | None = None
+    variants: int = 0
+    set_seed: int = 0
+    risk: str = "mean"
 
     @property
     def generations(self) -> int:
         return self.budget // self.popsize
 
+    def tasks(self) -> tuple:
+        """What the cost aggregates over: the scenario names, or the set's training variants."""
+        if self.scenario_set is None:
+            return self.scenarios
+        return tuple(ScenarioSet(self.scenario_set, "train", self.set_seed).draw(self.variants))
+
     def objective(self) -> Objective:
         return Objective(
             self.controller,
-            self.scenarios,
+            self.tasks(),
             torque_limit=self.torque_limit,
             start=gains_class(self.controller).from_dict(self.start),
             freeze=self.freeze,
             weights=self.weights,
             dt=self.dt,
+            risk=self.risk,
         )
 
     def settings(self) -> dict:
@@ -87,6 +104,14 @@ class SearchConfig:
             "search_space": "normalised log-gain coordinates in [-1, 1] over the Gains BOUNDS",
             "bounds": {n: list(b) for n, b in gains_class(self.controller).BOUNDS.items()},
         }
+        if self.scenario_set is not None:
+            doc["scenario_set"] = {
+                "name": self.scenario_set,
+                "split": "train",
+                "variants": self.variants,
+                "seed": self.set_seed,
+                "risk": self.risk,
+            }
         if self.optimizer == "cmaes":
             doc["sigma0"] = SIGMA0
         if self.optimizer == "nsga2":

@@ -17,7 +17,11 @@ import os
 from pathlib import Path
 
 import wmr_gym
+from wmr_gym import ScenarioSet
 from wmr_gym.controllers import CONTROLLERS, gains_class
+from wmr_gym.cost import parse_risk
+from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
+from wmr_gym.scenario_sets import SETS
 
 from .args import add_torque_limit_option
 from .checkpoint import load_checkpoint
@@ -25,6 +29,8 @@ from .errors import CliError
 from .gains_io import resolve_gains_arg
 from .optimizers import OPTIMIZERS, default_popsize, min_popsize
 from .outputs import print_result
+from .report import write_json
+from .robust import DEFAULT_HELD_OUT, format_held_out, held_out_scores, nominal_config
 from .search import INTERRUPTED_STATUS, run_search
 from .settings import DEFAULT_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
 
@@ -48,6 +54,34 @@ def add_parser(sub) -> None:
         metavar="NAME",
         help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)}); "
         f"one of {', '.join(wmr_gym.SCENARIOS)}",
+    )
+    p.add_argument(
+        "--scenario-set",
+        choices=SETS,
+        default=None,
+        help="robust tuning: aggregate the cost over --variants training variants of this set "
+        "instead of --scenario, then score on its held-out split",
+    )
+    p.add_argument("--variants", type=int, default=32, help="training variants (default 32)")
+    p.add_argument("--set-seed", type=int, default=0, help="the scenario set's seed (default 0)")
+    p.add_argument(
+        "--risk",
+        default="mean",
+        metavar="{mean,cvar:A}",
+        help="aggregate over variants by their mean or the CVaR of the worst fraction A",
+    )
+    p.add_argument(
+        "--held-out",
+        type=int,
+        default=DEFAULT_HELD_OUT,
+        help=f"held-out variants to score on (default {DEFAULT_HELD_OUT})",
+    )
+    p.add_argument(
+        "--nominal-gains",
+        default=None,
+        metavar="FILE.json",
+        help="the nominally tuned gains to compare on the held-out split (default: tune them "
+        "on the same training tasks without the set's imperfections, into OUT/nominal)",
     )
     add_torque_limit_option(p, PAPER_TORQUE_LIMIT)
     p.add_argument(
@@ -88,6 +122,30 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
     repeated = sorted({s for s in scenarios if scenarios.count(s) > 1})
     if repeated:
         raise CliError(f"--scenario {', '.join(repeated)} given more than once")
+    robust = {}
+    if args.scenario_set is not None:
+        if args.scenario:
+            raise CliError("--scenario and --scenario-set exclude each other; give one")
+        if not 1 <= args.variants <= MAX_SET_VARIANTS:
+            raise CliError(f"--variants must be in [1, {MAX_SET_VARIANTS}], got {args.variants}")
+        if not 1 <= args.held_out <= MAX_SET_VARIANTS:
+            raise CliError(f"--held-out must be in [1, {MAX_SET_VARIANTS}], got {args.held_out}")
+        if args.set_seed < 0:
+            raise CliError(f"--set-seed must be >= 0, got {args.set_seed}")
+        try:
+            parse_risk(args.risk)
+        except ValueError as exc:
+            raise CliError(f"--risk: {exc}") from None
+        robust = {
+            "scenario_set": args.scenario_set,
+            "variants": args.variants,
+            "set_seed": args.set_seed,
+            "risk": args.risk,
+        }
+        tasks = ScenarioSet(args.scenario_set, "train", args.set_seed).draw(args.variants)
+        scenarios = tuple(s.name for s in tasks)
+    elif args.risk != "mean" or args.nominal_gains is not None:
+        raise CliError("--risk and --nominal-gains go with --scenario-set")
     freeze = tuple(dict.fromkeys(n.strip() for n in args.freeze.split(",") if n.strip()))
     unknown = [n for n in freeze if n not in names]
     if unknown:
@@ -125,6 +183,7 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
         start=start.to_dict(),
         freeze=freeze,
         start_source=args.start if args.start == "paper" else os.path.abspath(args.start),
+        **robust,
     )
 
 
@@ -145,8 +204,29 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     out = Path(args.out) if args.out else default_out(config)
     check_out_dir(out)
+    nominal_gains = None
+    if args.nominal_gains is not None:
+        nominal_gains = resolve_gains_arg(args.nominal_gains, config.controller).to_dict()
     state = load_checkpoint(out, config) if args.resume else None
     result = run_search(config, out, resume=args.resume, progress=not args.no_progress, state=state)
+    if config.scenario_set is not None and result.status == "complete":
+        if nominal_gains is None:
+            nominal = run_search(
+                nominal_config(config), out / "nominal", progress=not args.no_progress
+            )
+            if nominal.status != "complete":
+                return INTERRUPTED_STATUS
+            nominal_gains = nominal.best_gains
+        paper = gains_class(config.controller).paper().to_dict()
+        scores = held_out_scores(
+            config,
+            {"robust": result.best_gains, "nominal": nominal_gains, "paper": paper},
+            args.held_out,
+        )
+        result.summary["held_out"] = scores
+        write_json(out / "summary.json", result.summary)
+        if not args.json:
+            print(format_held_out(scores, config.scenario_set))
     if args.json:
         print(json.dumps({**result.summary, "out": os.fspath(out), "timing": result.timing}))
     else:

@@ -46,7 +46,8 @@ from .realism import (
     STREAM,
     back_emf,
     friction_torque,
-    normal_draw,
+    normal_pair,
+    sample_key,
     wheel_speeds,
 )
 from .references import reference_frame
@@ -149,14 +150,19 @@ Members = namedtuple(
         "ref_kind",
         "ref",
         "torque_limit",
-        "realism",
-        "noise_seed",
     ),
 )
 Members.__doc__ = """Per-member inputs: ``controller`` (int kind, shared), ``gains`` (B, MAX_GAINS),
 ``plant`` and ``nominal`` (B, len(COEF)) coefficients, ``ref_kind`` (B,) int64, ``ref`` (B,
-N_REFERENCE_PARAMS), ``torque_limit`` (B,) [N m per wheel], ``realism`` (B, len(REALISM)) rows of
-:class:`~wmr_gym.realism.Realism` and ``noise_seed`` (B,) uint64 keys of their noise draws."""
+N_REFERENCE_PARAMS), ``torque_limit`` (B,) [N m per wheel]."""
+
+Imperfections = namedtuple("Imperfections", ("realism", "noise_seed"))
+Imperfections.__doc__ = """The members' realism options: ``realism`` (B, len(REALISM)) rows of
+:class:`~wmr_gym.realism.Realism` and ``noise_seed`` (B,) uint64 keys of their noise draws.
+
+Every batch call takes it as its last argument, or None for a batch of ideal robots: numba
+compiles the two cases apart and prunes the realism code from the ideal one, which therefore runs
+exactly the ideal model's instructions at its speed."""
 
 MemberState = namedtuple(
     "MemberState",
@@ -245,12 +251,16 @@ def measure(s, rz, seed, k):
     each entry plus its Gaussian noise (:mod:`wmr_gym.realism`, parameter row ``rz``, noise key
     ``seed``)."""
     x, y, th, v, w = s
+    key = sample_key(seed, k)
+    n_x, n_y = normal_pair(key, STREAM.x // 2)
+    n_theta, n_v = normal_pair(key, STREAM.theta // 2)
+    n_omega, _ = normal_pair(key, STREAM.omega // 2)
     return (
-        x + rz[REALISM.noise_x] * normal_draw(seed, STREAM.x, k),
-        y + rz[REALISM.noise_y] * normal_draw(seed, STREAM.y, k),
-        th + rz[REALISM.noise_theta] * normal_draw(seed, STREAM.theta, k),
-        v + rz[REALISM.noise_v] * normal_draw(seed, STREAM.v, k),
-        w + rz[REALISM.noise_omega] * normal_draw(seed, STREAM.omega, k),
+        x + rz[REALISM.noise_x] * n_x,
+        y + rz[REALISM.noise_y] * n_y,
+        th + rz[REALISM.noise_theta] * n_theta,
+        v + rz[REALISM.noise_v] * n_v,
+        w + rz[REALISM.noise_omega] * n_omega,
     )
 
 
@@ -298,8 +308,7 @@ def _disturbance(rz, seed, k, dt, last):
     if kind == STEP:
         return (d_r, d_l) if k * dt >= rz[REALISM.step_time] else (0.0, 0.0)
     if kind == NOISE:
-        n_r = normal_draw(seed, STREAM.tau_d_r, k)
-        n_l = normal_draw(seed, STREAM.tau_d_l, k)
+        n_r, n_l = normal_pair(sample_key(seed, k), STREAM.tau_d_r // 2)
         if k == 0:  # the stationary law
             last[0], last[1] = d_r * n_r, d_l * n_l
         else:
@@ -512,12 +521,13 @@ def load_state(row):
 
 
 @jit
-def advance_member(m, i, ms, j, horizon, traj):
+def advance_member(m, i, ms, j, horizon, traj, imp):
     """Process samples ms.k0[j]..ms.k1[j]-1 of member ``i`` of ``m`` (its state in row ``j`` of
     ``ms``), integrating after each sample with k < n_steps.
 
-    ``traj`` is (n_steps + 1, N_COLUMNS) to record rows, or has zero rows to record none. The
-    state row is updated in place; a diverged member is left untouched.
+    ``traj`` is (n_steps + 1, N_COLUMNS) to record rows, or has zero rows to record none. ``imp``
+    is the batch's :class:`Imperfections` or None (every ``imp is not None`` block below is then
+    compiled out). The state row is updated in place; a diverged member is left untouched.
     """
     acc = ms.acc[j]
     if acc[ACC.diverged] != 0.0:
@@ -529,15 +539,18 @@ def advance_member(m, i, ms, j, horizon, traj):
     member = (m.controller, m.gains[i], m.nominal[i], m.ref_kind[i], m.ref[i])
     limit = m.torque_limit[i]
     plant = m.plant[i]
-    rz = m.realism[i]
-    seed = m.noise_seed[i]
-    realistic = rz[REALISM.active] != 0.0
-    noisy_sensors = realistic and noisy(rz)
-    loaded = realistic and (
-        rz[REALISM.viscous] > 0.0 or rz[REALISM.coulomb] > 0.0 or rz[REALISM.disturbance_kind] > 0
-    )
-    friction = (rz[REALISM.viscous], rz[REALISM.coulomb], rz[REALISM.smoothing])
     load = (False, 0.0, 0.0, 0.0, 0.0, 1.0)  # the ideal model's: nothing added to the wheels
+    if imp is not None:
+        rz = imp.realism[i]
+        seed = imp.noise_seed[i]
+        realistic = rz[REALISM.active] != 0.0
+        noisy_sensors = realistic and noisy(rz)
+        loaded = realistic and (
+            rz[REALISM.viscous] > 0.0
+            or rz[REALISM.coulomb] > 0.0
+            or rz[REALISM.disturbance_kind] > 0
+        )
+        friction = (rz[REALISM.viscous], rz[REALISM.coulomb], rz[REALISM.smoothing])
     dt = horizon.dt
     n_steps = horizon.n_steps
     x, y, th, v, w = load_state(state)
@@ -548,22 +561,25 @@ def advance_member(m, i, ms, j, horizon, traj):
         sin_th = math.sin(th)
         true = (x, y, cos_th, sin_th, v, w)
         seen = true
-        if noisy_sensors:  # the controller sees measurements (DESIGN.md section 6)
-            xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
-            seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
+        if imp is not None:
+            if noisy_sensors:  # the controller sees measurements (DESIGN.md section 6)
+                xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
+                seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
         tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = _control(
             member, seen, t, memory, ext_tau, dt, k == 0
         )
-        if noisy_sensors:  # the metrics measure the true errors
-            e1, e2, _, _, e3, _, _, _, _ = _errors(member[3], member[4], t, true)
-            z1, z2 = v_c - v, w_c - w
+        if imp is not None:
+            if noisy_sensors:  # the metrics measure the true errors
+                e1, e2, _, _, e3, _, _, _, _ = _errors(member[3], member[4], t, true)
+                z1, z2 = v_c - v, w_c - w
         tau_r = min(max(tau_r, -limit), limit)
         tau_l = min(max(tau_l, -limit), limit)
-        if realistic:
-            tau_r, tau_l = _actuate((tau_r, tau_l), (v, w), rz, plant, ms.delayed[j], k)
-            if loaded:
-                d_r, d_l = _disturbance(rz, seed, k, dt, ms.disturbance[j])
-                load = (True, d_r, d_l, friction[0], friction[1], friction[2])
+        if imp is not None:
+            if realistic:
+                tau_r, tau_l = _actuate((tau_r, tau_l), (v, w), rz, plant, ms.delayed[j], k)
+                if loaded:
+                    d_r, d_l = _disturbance(rz, seed, k, dt, ms.disturbance[j])
+                    load = (True, d_r, d_l, friction[0], friction[1], friction[2])
         if not (abs(tau_r) < math.inf and abs(tau_l) < math.inf) or not (
             tau_r * tau_r + tau_l * tau_l < math.inf  # the energy integral stays finite
         ):
@@ -601,25 +617,28 @@ def _finish_member(ms, horizon, out, i):
     out.samples[i] = int(ms.acc[0, ACC.samples])
 
 
-def _advance_all(m, ms, horizon):
+def _advance_all(m, ms, horizon, imp):
     """Advance every member i from sample ms.k0[i] to ms.k1[i] (the envs' path)."""
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(ms.state.shape[0]):
         member = np.int64(i)  # numba's parfor types the index unsigned in one of its passes,
-        advance_member(m, member, ms, member, horizon, no_traj)  # which would compile callees twice
+        advance_member(m, member, ms, member, horizon, no_traj, imp)  # (callees compiled twice)
 
 
-def _rollout_all(m, state0, horizon, out):
+def _rollout_all(m, state0, horizon, out, imp):
     """Whole horizons of every member from ``state0`` into the :class:`RolloutOutput` ``out``
     (the tuner's and simulate's path); each member's scratch state is its own."""
     record = out.traj.shape[0] > 0
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(state0.shape[0]):
         member = np.int64(i)  # one callee signature (see _advance_all)
-        delay = int(m.realism[member, REALISM.delay])
+        delay = 0
+        if imp is not None:
+            delay = int(imp.realism[member, REALISM.delay])
         ms = new_member_state(state0[member : member + 1], horizon.n_steps, delay)
         ms.k1[0] = horizon.n_steps + 1
-        advance_member(m, member, ms, 0, horizon, out.traj[member] if record else no_traj)
+        traj = out.traj[member] if record else no_traj
+        advance_member(m, member, ms, 0, horizon, traj, imp)
         _finish_member(ms, horizon, out, member)
 
 

@@ -77,7 +77,9 @@ REALISM = index_table(
     ),
 )
 # Counter-based noise streams of a member (one per measured quantity, one per wheel).
-STREAM = index_table("NoiseStream", ("x", "y", "theta", "v", "omega", "tau_d_r", "tau_d_l"))
+# Stream s is component s % 2 of the Box-Muller pair s // 2, so a sample's five measurements and
+# two disturbance draws cost four pairs (the last pair's second component is unused).
+STREAM = index_table("NoiseStream", ("x", "y", "theta", "v", "tau_d_r", "tau_d_l", "omega"))
 MISMATCH_FIELDS = ("mass", "inertia", "wheel_radius", "track_width", "com_offset")
 
 
@@ -221,21 +223,29 @@ def _splitmix(z):
 
 
 @jit
-def _uniform(seed, stream, k, which):
-    """A uniform draw in (0, 1) for (seed, stream, sample k, which of two)."""
-    z = _splitmix(np.uint64(seed))
-    z = _splitmix(z ^ np.uint64(stream))
-    z = _splitmix(z ^ np.uint64(k))
-    z = _splitmix(z ^ np.uint64(which))
-    return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)  # 2^-53
+def sample_key(seed, k):
+    """The hash of (seed, sample k) that a sample's draws derive from."""
+    return _splitmix(_splitmix(np.uint64(seed)) ^ np.uint64(k))
+
+
+@jit
+def normal_pair(key, pair):
+    """Two independent standard normal draws of a sample's ``key`` (:func:`sample_key`) and
+    ``pair`` index: Box-Muller on two hashed uniforms in (0, 1)."""
+    z1 = _splitmix(key ^ np.uint64(2 * pair + 1))
+    z2 = _splitmix(key ^ np.uint64(2 * pair + 2))
+    u1 = (float(z1 >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)  # 2^-53
+    u2 = float(z2 >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    radius = math.sqrt(-2.0 * math.log(u1))
+    angle = 2.0 * math.pi * u2
+    return radius * math.cos(angle), radius * math.sin(angle)
 
 
 @jit
 def normal_draw(seed, stream, k):
-    """A standard normal draw for (seed, stream, sample k) (Box-Muller on two hashed uniforms)."""
-    u1 = _uniform(seed, stream, k, 0)
-    u2 = _uniform(seed, stream, k, 1)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+    """The standard normal draw of ``stream`` at sample k for ``seed``."""
+    first, second = normal_pair(sample_key(seed, k), stream // 2)
+    return first if stream % 2 == 0 else second
 
 
 @jit

@@ -77,6 +77,7 @@ class Batch:
     members: kernel.Members
     state0: np.ndarray
     horizon: kernel.Horizon
+    imperfections: kernel.Imperfections | None = None
 
     @property
     def size(self) -> int:
@@ -99,6 +100,7 @@ def build_batch(
     torque_limit: float | None = None,
     dt: float = 1e-3,
     nominal: RobotParams | None = None,
+    imperfect: bool = False,
 ) -> Batch:
     """Kernel inputs for member i = (gains[i], scenarios[i]); ``nominal`` is the controller's
     model of the robot (default: each scenario's plant as designed; the simulated plant is the
@@ -127,13 +129,18 @@ def build_batch(
         ref_kind=np.array([reference_kind(s.reference) for s in scenarios], dtype=np.int64),
         ref=np.array([s.reference.to_array() for s in scenarios]),
         torque_limit=np.full(len(scenarios), limit),
-        realism=np.array([s.realism.to_array() for s in scenarios]),
-        noise_seed=np.array([s.realism.seed for s in scenarios], dtype=np.uint64),
     )
+    imperfections = None
+    if imperfect or any(s.realism.active for s in scenarios):
+        imperfections = kernel.Imperfections(
+            realism=np.array([s.realism.to_array() for s in scenarios]),
+            noise_seed=np.array([s.realism.seed for s in scenarios], dtype=np.uint64),
+        )
     return Batch(
         members=members,
         state0=np.array([s.initial_state() for s in scenarios]),
         horizon=kernel.Horizon(n_steps, dt),
+        imperfections=imperfections,
     )
 
 
@@ -231,7 +238,7 @@ def run_batch(batch: Batch, *, trajectories: bool = False) -> kernel.RolloutOutp
         samples=np.zeros(batch.size, dtype=np.int64),
         traj=np.empty((batch.size if trajectories else 0, rows, kernel.N_COLUMNS)),
     )
-    kernel.rollout_batch(batch.members, batch.state0, batch.horizon, out)
+    kernel.rollout_batch(batch.members, batch.state0, batch.horizon, out, batch.imperfections)
     return out
 
 

@@ -24,7 +24,6 @@ from .. import kernel
 from .._jit import bind
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
-from ..realism import REALISM
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
@@ -212,10 +211,12 @@ class RobotBatch:
         parallel: bool,
         max_steps: int | None = None,
         max_delay: int = 0,
+        imperfect: bool = False,
     ):
         self.config = config
         self.max_steps = max_steps
         self.max_delay = max_delay
+        self.imperfect = imperfect  # keep realism arrays even for ideal scenarios
         self._decide = decide if parallel else decide_serial
         cls = config.gains_class
         self.centre_gains = None if cls is None else cls.denormalize(np.zeros(config.action_size))
@@ -237,6 +238,7 @@ class RobotBatch:
             gains,
             torque_limit=cfg.torque_limit,
             dt=cfg.dt,
+            imperfect=self.imperfect,
         )
         self.scenarios = list(scenarios)
         self.batch = b
@@ -245,7 +247,9 @@ class RobotBatch:
         self.n_decisions = -(-b.n_steps // cfg.n_sub)
         self.members = b.members  # actions write the gains in force into members.gains in place
         self.gains = b.members.gains
-        max_delay = max(self.max_delay, int(b.members.realism[:, REALISM.delay].max()))
+        self.imperfections = b.imperfections
+        delays = [s.realism.delay for s in scenarios]
+        max_delay = max(self.max_delay, *delays)
         self.member_state = kernel.new_member_state(b.state0, b.n_steps, max_delay)
         self.state = self.member_state.state
         self.n_obs = len(observation_names(cfg.gains_mode))
@@ -281,6 +285,7 @@ class RobotBatch:
             b.horizon,
             self.settings,
             self.actions,
+            self.imperfections,
         )
 
     def set_member(self, i: int, scenario: Scenario) -> None:
@@ -288,7 +293,12 @@ class RobotBatch:
         in place; the member must be reset afterwards."""
         cfg = self.config
         one = build_batch(
-            [scenario], cfg.controller, np.zeros((1, 0)), torque_limit=cfg.torque_limit, dt=cfg.dt
+            [scenario],
+            cfg.controller,
+            np.zeros((1, 0)),
+            torque_limit=cfg.torque_limit,
+            dt=cfg.dt,
+            imperfect=True,
         )
         if one.n_steps != self.n_steps:
             raise ValueError(
@@ -300,9 +310,17 @@ class RobotBatch:
                 f"scenario {scenario.name!r} has an actuator delay of {scenario.realism.delay} "
                 f"samples; this batch has room for {self.member_state.delayed.shape[1]}"
             )
+        if self.imperfections is None and scenario.realism.active:
+            raise ValueError(
+                f"scenario {scenario.name!r} has realism options; this batch was built for ideal "
+                "robots (give the env a scenario_set to draw imperfect variants)"
+            )
         for name in kernel.Members._fields:
             if name not in ("controller", "gains"):
                 getattr(self.members, name)[i] = getattr(one.members, name)[0]
+        if self.imperfections is not None:
+            for name in kernel.Imperfections._fields:
+                getattr(self.imperfections, name)[i] = getattr(one.imperfections, name)[0]
         self.batch.state0[i] = one.state0[0]
         self.scenarios[i] = scenario
 
@@ -325,7 +343,9 @@ class RobotBatch:
 
     def observe(self) -> None:
         """Refresh the observation and position error of every member."""
-        observe(self.members, self.member_state, self.episodes, self.batch.horizon)
+        observe(
+            self.members, self.member_state, self.episodes, self.batch.horizon, self.imperfections
+        )
 
     def step(self, actions: Any, active: np.ndarray | None = None) -> int:
         """One decision of every member with the (B, k) ``actions`` of the active members (all

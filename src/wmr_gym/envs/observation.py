@@ -124,7 +124,7 @@ def _open_windows(m, ms, ep, horizon, settings, actions):
 
 
 @jit
-def observe(m, ms, ep, horizon):
+def observe(m, ms, ep, horizon, imp):
     """Observation of every member at its current state and sample k = min(k1, n_steps).
 
     Writes (e1, e2, sin e3, cos e3, v, omega, v_r, omega_r) and, in gains mode, z1 = v_c - v and
@@ -141,10 +141,11 @@ def observe(m, ms, ep, horizon):
         x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(m.ref_kind[i], m.ref[i], t)
         e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, math.cos(th), math.sin(th), c_r, s_r)
         ep.values[i, VALUE.position_error] = math.sqrt(e1 * e1 + e2 * e2)
-        rz = m.realism[i]
-        if rz[REALISM.active] != 0.0 and noisy(rz):
-            x, y, th, v, w = measure(true, rz, m.noise_seed[i], k)
-            e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, math.cos(th), math.sin(th), c_r, s_r)
+        if imp is not None:  # compiled out for ideal robots
+            rz = imp.realism[i]
+            if rz[REALISM.active] != 0.0 and noisy(rz):
+                x, y, th, v, w = measure(true, rz, imp.noise_seed[i], k)
+                e1, e2, c3, s3 = frame_error(x_r - x, y_r - y, math.cos(th), math.sin(th), c_r, s_r)
         row = ep.obs[i]
         row[OBS.e1] = e1
         row[OBS.e2] = e2
@@ -215,7 +216,7 @@ def _close_decisions(ms, ep, horizon, settings):
     return ended
 
 
-def _decide(m, ms, ep, horizon, settings, actions):
+def _decide(m, ms, ep, horizon, settings, actions, imp):
     """One decision of every member: returns ``(bad, ended)``.
 
     ``bad`` is :func:`first_bad_action` of ``actions`` (B, k) float64; if it is not -1 nothing
@@ -230,8 +231,8 @@ def _decide(m, ms, ep, horizon, settings, actions):
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(ms.state.shape[0]):
         member = np.int64(i)  # one callee signature (see kernel._advance_all)
-        advance_member(m, member, ms, member, horizon, no_traj)
-    observe(m, ms, ep, horizon)
+        advance_member(m, member, ms, member, horizon, no_traj, imp)
+    observe(m, ms, ep, horizon, imp)
     return -1, _close_decisions(ms, ep, horizon, settings)
 
 

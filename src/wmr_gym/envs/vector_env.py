@@ -132,6 +132,7 @@ class WMRVectorEnv(VectorEnv):
             parallel=self.parallel,
             max_steps=self.max_episode_steps,
             max_delay=0 if self.scenario_set is None else self.scenario_set.max_delay,
+            imperfect=self.scenario_set is not None,
         )
         self._rngs: list[np.random.Generator] | None = None
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)

@@ -201,7 +201,13 @@ class WMREnv(gym.Env):
         self.observation_space = observation_space(self.config.gains_mode)
         self.observation_names = observation_names(self.config.gains_mode)
         max_delay = 0 if self.scenario_set is None else self.scenario_set.max_delay
-        self._robots = RobotBatch(self.config, [self.scenario], parallel=False, max_delay=max_delay)
+        self._robots = RobotBatch(
+            self.config,
+            [self.scenario],
+            parallel=False,
+            max_delay=max_delay,
+            imperfect=self.scenario_set is not None,
+        )
         self._action_shape = (k,)
         self._ended = True
         self._renderer = None
