@@ -56,7 +56,7 @@ def test_starts_are_within_two_metres_of_the_reference_and_headings_within_sixty
         x, y, theta = s.initial_posture
         assert np.hypot(x - x_r, y - y_r) <= 2.0
         assert abs(np.angle(np.exp(1j * (theta - theta_r)))) <= np.pi / 3 + 1e-12
-        assert s.duration == 20.0
+        assert s.duration == 10.0
 
 
 def test_a_whole_set_runs_in_one_batched_call_with_finite_metrics():

@@ -63,13 +63,22 @@ def pyplot():
     return plt
 
 
+def new_figure(figsize: tuple[float, float], ncols: int = 1):
+    """A matplotlib Figure (outside pyplot's global state) with ``ncols`` Axes side by side:
+    ``(fig, ax)`` for one, ``(fig, axes)`` for several."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(1, ncols)
+
+
 def save_figure(fig, path: str | os.PathLike) -> None:
     """Save ``fig`` as PNG atomically and close it."""
-    plt = pyplot()
     try:
         write_atomic_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
     finally:
-        plt.close(fig)
+        if fig.canvas.manager is not None:  # a pyplot figure
+            pyplot().close(fig)
 
 
 def plot_convergence(

@@ -24,7 +24,7 @@ task in every set: only the imperfections differ):
              and a wheel speed limit of 150 rad/s
   ========== ===================================================================================
 
-Every variant lasts 20 s, so a whole set runs in one batched kernel call.
+Every variant lasts 10 s, so a whole set runs in one batched kernel call.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ SETS = ("nominal", "mismatch-20", "realistic")
 SPLITS = ("train", "held_out")
 TRAIN_FAMILIES = ("line", "sinusoid")
 HELD_OUT_FAMILIES = ("line", "sinusoid", "circle", "figure-eight")
-DURATION = 20.0  # s
+DURATION = 10.0  # s: every start reaches the tracking band well within it under tuned gains
 MAX_VARIANTS = 100_000
 MAX_REALISTIC_DELAY = 3  # samples
 

@@ -1,0 +1,280 @@
+"""``python -m tune robustness``: does tuning for the ideal model survive the robot as it is built?
+
+For each controller, at the paper's 0.3 N m limit, three gain sets:
+
+- ``robust``: CMA-ES on the CVaR of the worst quarter over 32 training variants of the
+  ``realistic`` scenario set (mismatch, sensor noise, friction, disturbance, delay, speed limit);
+- ``nominal``: the same search on the same 32 tasks without the imperfections (mean cost);
+- ``paper``: the paper's hand-tuned gains.
+
+Each is scored on the held-out split of every scenario set (the same held-out tasks, with each
+set's imperfections), then swept over the size of a model mismatch (0 to 40 %) and over the level
+of sensor noise on the held-out tasks. Writes ``results/robustness.md``,
+``results/figures/robustness_mismatch.png`` and ``robustness_noise.png``, and the searches'
+folders under ``results/robustness/``. ``--quick`` shrinks every budget for a smoke run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+import wmr_gym
+from wmr_gym import Realism, ScenarioSet
+from wmr_gym.atomic import write_atomic_text
+from wmr_gym.controllers import gains_class
+from wmr_gym.scenario_sets import SETS
+
+from . import report
+from .errors import CliError
+from .optimizers import default_popsize
+from .robust import held_out_scores, nominal_config
+from .search import INTERRUPTED_STATUS, run_search
+from .settings import PAPER_TORQUE_LIMIT, SearchConfig
+
+CONTROLLERS = ("backstepping", "pid")
+RISK = "cvar:0.25"
+FULL = {"variants": 32, "budget": 2000, "held_out": 100, "sweep": 40}
+QUICK = {"variants": 4, "budget": 40, "held_out": 8, "sweep": 4}
+MISMATCH_SIZES = (0.0, 0.1, 0.2, 0.3, 0.4)
+NOISE_LEVELS = (0.0, 0.5, 1.0, 2.0, 4.0)  # times the realistic set's base standard deviations
+BASE_NOISE = (0.004, 0.004, 0.01, 0.02, 0.04)  # x [m], y [m], theta [rad], v [m/s], omega [rad/s]
+LABELS = ("robust", "nominal", "paper")
+ROW_METRICS = (
+    ("itae_position", "ITAE pos [m s^2]"),
+    ("settling_time_tracking", "settle track [s]"),
+    ("settling_time_velocity", "settle vel [s]"),
+    ("peak_torque", "peak tau [N m]"),
+    ("final_position_error", "final err [m]"),
+)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "robustness",
+        help="robust vs nominal vs paper gains on held-out realistic variants (results/robustness.md)",
+    )
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument("--quick", action="store_true", help="tiny budgets: a smoke run")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def _robust_config(controller: str, sizes: dict) -> SearchConfig:
+    cls = gains_class(controller)
+    tasks = ScenarioSet("realistic", "train", 0).draw(sizes["variants"])
+    return SearchConfig(
+        controller=controller,
+        optimizer="cmaes",
+        scenarios=tuple(s.name for s in tasks),
+        torque_limit=PAPER_TORQUE_LIMIT,
+        budget=sizes["budget"],
+        popsize=default_popsize("cmaes", len(cls.names())),
+        seed=0,
+        start=cls.paper().to_dict(),
+        scenario_set="realistic",
+        variants=sizes["variants"],
+        risk=RISK,
+    )
+
+
+def _swept(controller: str, gains: dict, variants: list, torque_limit: float) -> np.ndarray:
+    """(3, n) ITAE of each gain set (LABELS order) on ``variants``; NaN where diverged."""
+    cls = gains_class(controller)
+    rows = np.array([cls.from_dict(gains[label]).to_array() for label in LABELS])
+    m = wmr_gym.rollout_many(variants, controller, rows, torque_limit=torque_limit)
+    return np.where(m["diverged"], np.nan, m["itae_position"])
+
+
+def _sweeps(controller: str, gains: dict, n: int) -> dict:
+    """ITAE of the three gain sets on n held-out tasks against mismatch size and noise level."""
+    tasks = ScenarioSet("nominal", "held_out", 0).draw(n)
+    rng = np.random.default_rng(0)
+    fractions = rng.uniform(-1.0, 1.0, size=(n, 5))  # scaled by each size: nested draws
+    mismatch = [
+        _swept(
+            controller,
+            gains,
+            [
+                t.with_options(realism=Realism(mismatch=tuple(size * fractions[i])))
+                for i, t in enumerate(tasks)
+            ],
+            PAPER_TORQUE_LIMIT,
+        )
+        for size in MISMATCH_SIZES
+    ]
+    noise = [
+        _swept(
+            controller,
+            gains,
+            [
+                t.with_options(
+                    realism=Realism(sensor_noise=tuple(level * s for s in BASE_NOISE), seed=i + 1)
+                )
+                for i, t in enumerate(tasks)
+            ],
+            PAPER_TORQUE_LIMIT,
+        )
+        for level in NOISE_LEVELS
+    ]
+    return {"mismatch": np.array(mismatch), "noise": np.array(noise)}
+
+
+def _plot_sweep(path: Path, xs, sweeps: dict, key: str, xlabel: str) -> None:
+    fig, axes = report.new_figure((9.6, 3.8), ncols=len(CONTROLLERS))
+    for ax, controller in zip(axes, CONTROLLERS, strict=True):
+        values = sweeps[controller][key]  # (len(xs), 3, n)
+        for j, label in enumerate(LABELS):
+            median = [np.nanmedian(v[j]) if np.any(np.isfinite(v[j])) else np.nan for v in values]
+            p95 = [
+                np.nanpercentile(v[j], 95) if np.any(np.isfinite(v[j])) else np.nan for v in values
+            ]
+            (line,) = ax.plot(xs, median, "o-", label=f"{label} (median)")
+            ax.plot(xs, p95, "--", color=line.get_color(), alpha=0.7, label=f"{label} (p95)")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("ITAE position [m s^2]")
+        ax.set_title(f"{controller}, held-out tasks, 0.3 N m", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    report.save_figure(fig, path)
+
+
+def _fmt(value) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def _markdown(results: dict, sweeps: dict, sizes: dict, wall: float, quick: bool) -> str:
+    command = "python -m tune robustness" + (" --quick" if quick else "")
+    lines = [
+        "# Robustness: tuned for the ideal model, or for the robot as it is built",
+        "",
+        f"Generated by `{command}` in {wall:.0f} s. Per controller, at the 0.3 N m per-wheel limit:",
+        f"`robust` is CMA-ES (seed 0, {sizes['budget']} evaluations) on the CVaR of the worst "
+        f"quarter ({RISK}) over {sizes['variants']} training variants of the `realistic` set; "
+        f"`nominal` is the same search on the same {sizes['variants']} tasks without their "
+        "imperfections (mean cost); `paper` is the paper's hand-tuned gains. Scores: the "
+        f"{sizes['held_out']} held-out variants of each set (the same held-out tasks, each set's "
+        "imperfections; see `wmr_gym.scenario_sets`). Median and p95 of the metrics cover the "
+        "variants that did not diverge; `diverged` counts the others.",
+        "",
+    ]
+    for controller in CONTROLLERS:
+        r = results[controller]
+        lines += [f"## {controller}", ""]
+        header = ["gains", "held-out set", "diverged"]
+        for _, title in ROW_METRICS:
+            header += [f"{title} median", "p95"]
+        header += ["cost p95"]
+        rows = []
+        for set_name in SETS:
+            for label in LABELS:
+                e = r["held_out"][set_name][label]
+                row = [label, set_name, str(e["diverged"])]
+                for name, _ in ROW_METRICS:
+                    row += [_fmt(e["median"].get(name)), _fmt(e["p95"].get(name))]
+                row.append(_fmt(e["p95"]["cost"]))
+                rows.append(row)
+        lines += [report.markdown_table(header, rows), ""]
+        lines += ["p95 ITAE on the realistic held-out set against the same gains' p95 on the ideal"]
+        lines += ["held-out tasks (`nominal` set):", ""]
+        for label in LABELS:
+            ideal = r["held_out"]["nominal"][label]["p95"].get("itae_position")
+            real = r["held_out"]["realistic"][label]["p95"].get("itae_position")
+            ratio = "-" if not (ideal and real) else f"{real / ideal:.2f}x"
+            lines.append(f"- {label}: {_fmt(ideal)} ideal, {_fmt(real)} realistic ({ratio})")
+        lines += ["", "Gains:", ""]
+        names = gains_class(controller).names()
+        grows = [[label, *(f"{r['gains'][label][n]:.4g}" for n in names)] for label in LABELS]
+        lines += [report.markdown_table(["gains", *names], grows), ""]
+    lines += [
+        "## Against mismatch size and sensor noise",
+        "",
+        f"{sizes['sweep']} held-out tasks; every plant parameter off by a fraction drawn uniformly in "
+        "[-s, s] (nested draws: the same direction at every size), or the sensors' noise at a "
+        "multiple of the realistic set's base levels (x, y 4 mm; theta 0.01 rad; v 0.02 m/s; "
+        "omega 0.04 rad/s). Solid: median ITAE; dashed: p95 (diverged runs left out; counts below).",
+        "",
+        "![ITAE against mismatch size](figures/robustness_mismatch.png)",
+        "",
+        "![ITAE against sensor noise](figures/robustness_noise.png)",
+        "",
+    ]
+    for key, xs, what in (
+        ("mismatch", MISMATCH_SIZES, "mismatch"),
+        ("noise", NOISE_LEVELS, "noise x"),
+    ):
+        for controller in CONTROLLERS:
+            counts = []
+            for x, v in zip(xs, sweeps[controller][key], strict=True):
+                diverged = [int(np.sum(~np.isfinite(v[j]))) for j in range(len(LABELS))]
+                counts.append(
+                    f"{what} {x:g}: "
+                    + ", ".join(f"{name} {d}" for name, d in zip(LABELS, diverged, strict=True))
+                )
+            lines.append(f"- {controller}, diverged runs: " + "; ".join(counts))
+    lines.append("")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    sizes = QUICK if args.quick else FULL
+    out = Path(args.out)
+    try:
+        (out / "figures").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"--out {str(out)!r}: {exc.strerror or exc}") from None
+    t0 = time.perf_counter()
+    results, sweeps = {}, {}
+    for controller in CONTROLLERS:
+        config = _robust_config(controller, sizes)
+        folder = out / "robustness"
+        progress = not args.no_progress
+        robust = run_search(config, folder / f"{controller}-robust", progress=progress)
+        if robust.status != "complete":
+            return INTERRUPTED_STATUS
+        nominal = run_search(
+            nominal_config(config), folder / f"{controller}-nominal", progress=progress
+        )
+        if nominal.status != "complete":
+            return INTERRUPTED_STATUS
+        gains = {
+            "robust": robust.best_gains,
+            "nominal": nominal.best_gains,
+            "paper": gains_class(controller).paper().to_dict(),
+        }
+        held_out = {
+            name: held_out_scores(
+                dataclasses.replace(config, scenario_set=name), gains, sizes["held_out"]
+            )
+            for name in SETS
+        }
+        results[controller] = {"gains": gains, "held_out": held_out}
+        sweeps[controller] = _sweeps(controller, gains, sizes["sweep"])
+    wall = time.perf_counter() - t0
+    figures = out / "figures"
+    _plot_sweep(
+        figures / "robustness_mismatch.png", MISMATCH_SIZES, sweeps, "mismatch", "mismatch size s"
+    )
+    _plot_sweep(
+        figures / "robustness_noise.png", NOISE_LEVELS, sweeps, "noise", "sensor noise level"
+    )
+    report.write_json(out / "robustness.json", _json(results))
+    path = out / "robustness.md"
+    text = _markdown(results, sweeps, sizes, wall, args.quick)
+    write_atomic_text(path, lambda f: f.write(text))
+    print(f"wrote {path}")
+    return 0
+
+
+def _json(results: dict) -> dict:
+    """The held-out scores, finite numbers only (the metrics' medians skip diverged runs)."""
+    return {
+        c: {"gains": r["gains"], "held_out": r["held_out"], "risk": RISK}
+        for c, r in results.items()
+    }
