@@ -71,7 +71,11 @@ def check_library_example(ns: dict, printed: str, made: list) -> None:
 
 
 def check_environment_example(ns: dict, printed: str, made: list) -> None:
-    torque, gains_env = made
+    torque, gains_env, randomised = made
+    # scenario_set="realistic": each reset draws a training variant with the env's seed
+    randomised.reset(seed=1)
+    variant = randomised.unwrapped.scenario
+    assert variant.name.startswith("realistic-train-") and variant.realism.active
     assert torque.spec.id == "wmr_gym/WMRTorque-v0"
     assert torque.unwrapped.scenario.name == "circle"
     assert torque.action_space.shape == (2,) and torque.observation_space.shape == (8,)
