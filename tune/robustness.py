@@ -186,9 +186,10 @@ def _findings(results: dict, sweeps: dict) -> list[str]:
             "report does not separate those."
         )
     lines += [
-        "- Settling times under the realistic set mostly read the full 10 s: sensor noise keeps "
-        "|e3| or the velocity errors above the 0.02 rad and 2 % criteria, which are met only "
-        "without noise. ITAE, final error and cost are the figures that compare here.",
+        "- Settling times on the realistic set read close to the full 10 s for every gain set "
+        "(see the medians above): the errors still cross the 0.02 m / 0.02 rad and 2 % "
+        "thresholds near the end of the run, so these criteria do not tell the gain sets apart "
+        "there; ITAE, final error and cost do.",
         "",
     ]
     return lines
