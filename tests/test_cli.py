@@ -72,7 +72,7 @@ def test_evaluate_reads_a_gains_file(tmp_path, capsys):
         ('{"controller": "backstepping", "gains": {"k1": 1, "k2": 1, "k3": 1, "k4": 1, '
          '"k5": 1, "k9": 2}}', "unknown backstepping gain(s) k9"),
         ('{"controller": "backstepping", "gains": {"k1": NaN, "k2": 1, "k3": 1, "k4": 1, '
-         '"k5": 1}}', "gain 'k1' of backstepping must be a finite number, got nan"),
+         '"k5": 1}}', "gain 'k1' is NaN, not a finite number"),
         ('{"controller": "pid", "gains": {}}', "is for controller 'pid', not 'backstepping'"),
     ],
 )  # fmt: skip
@@ -85,6 +85,44 @@ def test_bad_gains_file_is_one_line_and_status_2(tmp_path, capsys, content, frag
     assert str(path) in err
 
 
+GOOD = '"k2": 1, "k3": 1, "k4": 1, "k5": 1'
+
+
+@pytest.mark.parametrize(
+    "data, fragment",
+    [
+        ('{"controller": "backstepping"}'.encode("utf-16"), "is UTF-16 text; save it as UTF-8"),
+        ('{"controller": "backstepping"}'.encode("utf-16-le"), "is UTF-16 text; save it as UTF-8"),
+        (b'{"controller": "backstepping\xff"}', "is not UTF-8 text (byte 0xff at offset 28)"),
+        (f'{{"controller": "backstepping", "gains": {{"k1": {"9" * 400}, {GOOD}}}}}'.encode(),
+         "gain 'k1' is an integer of 400 digits, beyond a float's range"),
+        (f'{{"controller": "backstepping", "gains": {{"k1": {"1" * 5000}, {GOOD}}}}}'.encode(),
+         "gain 'k1' is an integer of 5000 digits, beyond a float's range"),
+        (f'{{"controller": "backstepping", "gains": {{"k1": -1e400, {GOOD}}}}}'.encode(),
+         "gain 'k1' is -1e400, beyond a float's range"),
+        (f'{{"controller": "backstepping", "gains": {{"k1": Infinity, {GOOD}}}}}'.encode(),
+         "gain 'k1' is Infinity, not a finite number"),
+        (f'{{"controller": "backstepping", "gains": {{"k1": -Infinity, {GOOD}}}}}'.encode(),
+         "gain 'k1' is -Infinity, not a finite number"),
+        (b"[" * 100_000 + b"]" * 100_000, "is nested too deeply to be a gains file"),
+        (b'{"controller": [1], "gains": {}}', "is for controller 'list', not 'backstepping'"),
+        (b" " * 1_000_001, "is larger than 1000000 bytes"),
+    ],
+)  # fmt: skip
+def test_gains_files_of_any_bytes_are_one_line_errors_naming_the_problem(
+    tmp_path, capsys, data, fragment
+):
+    path = tmp_path / "bad.json"
+    path.write_bytes(data)
+    assert main(["evaluate", "--controller", "backstepping", "--gains", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert (
+        captured.err == f"error: gains file {str(path)!r}{captured.err.split(repr(str(path)))[1]}"
+    )
+    assert captured.err.count("\n") == 1 and fragment in captured.err
+
+
 @pytest.mark.parametrize(
     "args, fragment",
     [
@@ -92,6 +130,13 @@ def test_bad_gains_file_is_one_line_and_status_2(tmp_path, capsys, content, frag
         (["--controller", "pid", "--scenario", "moon"], "--scenario: invalid choice: 'moon'"),
         (["--controller", "pid", "--dt", "-0.001"], "--dt must be finite and > 0, got '-0.001'"),
         (["--controller", "pid", "--dt", "nan"], "--dt must be finite and > 0, got 'nan'"),
+        (["--controller", "pid", "--dt", "-1e-3"], "--dt must be finite and > 0, got '-1e-3'"),
+        (["--controller", "pid", "--dt", "-inf"], "--dt must be finite and > 0, got '-inf'"),
+        (["--controller", "pid", "--dt", "1e-12"],
+         "--dt 1e-12 s gives 2e+13 steps over paper-origin's 20 s (memory 2.6e+06 GB); "
+         "at most 2000000 steps, so --dt >= 1e-05 s"),
+        (["--controller", "pid", "--dt", "5e-324"], "gives inf steps"),
+        (["--controller", "pid", "--dt", "1e-6"], "gives 2e+07 steps"),
         (["--controller", "pid", "--dt", "0.003"],
          "duration 20.0 s is not a whole number of steps of dt = 0.003 s"),
         (["--controller", "pid", "--torque-limit", "0"],
@@ -116,10 +161,12 @@ def test_module_entry_point_reports_errors_with_status_2():
     assert len(lines) == 1 and "--controller: invalid choice: 'nope'" in lines[0]
 
 
-def test_perf_rejects_zero_repeats_with_status_2(capsys):
-    assert main(["perf", "--repeats", "0"]) == 2
+@pytest.mark.parametrize("repeats", ["0", "1001", "-1"])
+def test_perf_rejects_repeats_outside_its_range_with_status_2(capsys, repeats):
+    assert main(["perf", "--repeats", repeats]) == 2
     captured = capsys.readouterr()
-    assert captured.out == "" and captured.err.strip() == "error: --repeats must be >= 1, got 0"
+    assert captured.out == ""
+    assert captured.err == f"error: --repeats must be in 1..1000, got {repeats}\n"
 
 
 PERF_KEYS = {"rollout_robot_steps_per_s", "simulate_paper_origin_s", "simulate_steps", "envs"}

@@ -21,10 +21,12 @@ from . import report
 from .args import add_torque_limit_option
 from .errors import CliError
 from .optimizers import OPTIMIZERS, default_popsize
+from .paths import probe_file
 from .search import run_search
-from .settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
+from .settings import MAX_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
 
 DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
+MAX_SEEDS = 100  # runs per optimiser and controller
 
 
 def add_parser(sub) -> None:
@@ -87,6 +89,9 @@ def compare(
                     start=cls.paper().to_dict(),
                 )
                 result = run_search(config, None, progress=False)
+                if result.status == "interrupted":
+                    # A cut-short run is no result at the budget: stop the whole benchmark.
+                    raise KeyboardInterrupt
                 costs.append(result.state.best_cost)
                 hand_tuned = result.summary["hand_tuned"]["metrics"]["cost"]
                 print(
@@ -152,8 +157,10 @@ def run(args: argparse.Namespace) -> int:
             f"--optimizers: unknown {', '.join(unknown) or '(none given)'}; "
             f"allowed: {', '.join(OPTIMIZERS)}"
         )
-    if args.seeds < 1:
-        raise CliError(f"--seeds must be >= 1, got {args.seeds}")
+    if not 1 <= args.seeds <= MAX_SEEDS:
+        raise CliError(f"--seeds must be in 1..{MAX_SEEDS}, got {args.seeds}")
+    if args.budget > MAX_BUDGET:
+        raise CliError(f"--budget must be <= {MAX_BUDGET} evaluations, got {args.budget}")
     for controller in controllers:
         n = len(gains_class(controller).names())
         for name in optimizers:
@@ -162,9 +169,7 @@ def run(args: argparse.Namespace) -> int:
                     f"--budget {args.budget} is below one generation of {name} "
                     f"({default_popsize(name, n)} evaluations)"
                 )
-    out = Path(args.out)
-    if out.is_dir():
-        raise CliError(f"--out {args.out!r} is a folder; give a Markdown file name")
+    out = probe_file("--out", args.out)
     scenarios = tuple(dict.fromkeys(args.scenario or PAPER_SCENARIOS))
     results = compare(
         controllers, optimizers, args.seeds, args.budget, scenarios, args.torque_limit
@@ -177,7 +182,6 @@ def run(args: argparse.Namespace) -> int:
         "torque_limit": args.torque_limit,
     }
     text = markdown(results, settings)
-    out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic_bytes(out, text.encode())
     if args.json:
         print(json.dumps({"settings": settings, "results": results}))

@@ -1,9 +1,18 @@
-"""``python -m tune evaluate``: one closed-loop run, its metrics and optionally its trajectory."""
+"""``python -m tune evaluate``: one closed-loop run, its metrics and optionally its trajectory.
+
+The run is capped at ``MAX_STEPS`` integration steps (duration / dt), checked before it starts: a
+trajectory keeps about ``BYTES_PER_STEP`` bytes per step. A run whose metrics or trajectory hold
+a non-finite number (a state beyond what the model can represent) is reported on one line and
+prints and writes nothing, so every number out is finite and the JSON stays valid JSON.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+
+import numpy as np
 
 import wmr_gym
 from wmr_gym.controllers import CONTROLLERS
@@ -11,6 +20,10 @@ from wmr_gym.controllers import CONTROLLERS
 from .args import positive_float, torque_limit_arg
 from .errors import CliError
 from .gains_io import resolve_gains_arg
+from .paths import probe_file
+
+MAX_STEPS = 2_000_000  # integration steps of one run: 20 s at dt = 10 us
+BYTES_PER_STEP = 130  # memory a kept trajectory needs per step (15 float64 columns and work)
 
 
 def add_parser(sub) -> None:
@@ -30,15 +43,30 @@ def add_parser(sub) -> None:
         type=positive_float("--dt"),
         default=1e-3,
         metavar="S",
-        help="integration and control period [s] (default 0.001)",
+        help=f"integration and control period [s] (default 0.001; at most {MAX_STEPS} steps)",
     )
     p.add_argument("--save-trajectory", metavar="FILE.csv", help="write the trajectory as CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
+def check_steps(scenario: str, dt: float) -> None:
+    """CliError if the run of ``scenario`` at ``dt`` takes more than ``MAX_STEPS`` steps."""
+    duration = wmr_gym.get_scenario(scenario).duration
+    steps = duration / dt
+    if not steps <= MAX_STEPS:
+        need = f"{steps * BYTES_PER_STEP / 1e9:.3g} GB" if math.isfinite(steps) else "unbounded"
+        raise CliError(
+            f"--dt {dt:g} s gives {steps:.3g} steps over {scenario}'s {duration:g} s (memory "
+            f"{need}); at most {MAX_STEPS} steps, so --dt >= {duration / MAX_STEPS:g} s"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     gains = resolve_gains_arg(args.gains, args.controller)
+    check_steps(args.scenario, args.dt)
+    if args.save_trajectory is not None:
+        probe_file("--save-trajectory", args.save_trajectory)
     try:
         traj = wmr_gym.simulate(
             args.scenario, args.controller, gains, torque_limit=args.torque_limit, dt=args.dt
@@ -46,11 +74,14 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     metrics = traj.metrics
-    if args.save_trajectory:
-        try:
-            traj.to_csv(args.save_trajectory)
-        except OSError as exc:
-            raise CliError(f"cannot write {args.save_trajectory!r}: {exc.strerror}") from None
+    bad = [name for name, value in metrics.items() if not math.isfinite(float(value))]
+    if bad or not np.isfinite(traj.data).all():
+        raise CliError(
+            f"{args.controller} on {args.scenario} diverged beyond what the model represents "
+            f"(non-finite {', '.join(bad) or 'trajectory values'}); nothing written"
+        )
+    if args.save_trajectory is not None:
+        traj.to_csv(args.save_trajectory)
     if args.json:
         doc = {
             "controller": args.controller,
@@ -58,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             "gains": gains.to_dict(),
             "metrics": metrics,
         }
-        print(json.dumps(doc))
+        print(json.dumps(doc, allow_nan=False))
     else:
         print(
             f"{args.controller} on {args.scenario} (dt = {args.dt:g} s, torque limit = "

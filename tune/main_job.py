@@ -24,9 +24,11 @@ from wmr_gym.atomic import write_atomic_text
 from wmr_gym.controllers import gains_class
 
 from . import report
+from .cli import INTERRUPTED_STATUS
 from .objective import Objective
 from .optimizers import default_popsize
-from .search import INTERRUPTED_STATUS, run_search
+from .paths import probe_folder
+from .search import run_search
 from .settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
 
 OUT = Path("results") / "latest"
@@ -61,6 +63,7 @@ def run_main_job(out: Path = OUT, progress: bool = True) -> int:
 
 
 def _run(out: Path, progress: bool) -> int:
+    probe_folder("the main job's output folder", out)
     t0 = time.perf_counter()
     sections = []
     for controller in CONTROLLERS:

@@ -67,16 +67,23 @@ class Evaluation:
         )
 
     def scenario_metrics(self, row: int, scenarios: Sequence[str]) -> dict:
-        """``{scenario: {metric: value, "cost": value}}`` of one candidate, JSON-ready."""
+        """``{scenario: {metric: value, "cost": value}}`` of one candidate, JSON-ready: a
+        non-finite value (from a run beyond what the model represents, flagged diverged) is
+        None."""
         out = {}
         for j, name in enumerate(scenarios):
             entry = {}
             for metric, values in self.metrics.items():
                 v = values[row, j]
-                entry[metric] = bool(v) if metric == "diverged" else float(v)
+                entry[metric] = bool(v) if metric == "diverged" else _finite_or_none(v)
             entry["cost"] = float(self.scenario_cost[row, j])
             out[name] = entry
         return out
+
+
+def _finite_or_none(value: float) -> float | None:
+    value = float(value)
+    return value if np.isfinite(value) else None
 
 
 class Objective:

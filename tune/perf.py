@@ -12,6 +12,8 @@ import wmr_gym
 
 from .perf_envs import format_envs, measure_envs
 
+MAX_REPEATS = 1000  # timed repeats of each measurement
+
 
 def _best_time(fn, repeats: int) -> float:
     best = float("inf")
@@ -50,10 +52,10 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.repeats < 1:
+    if not 1 <= args.repeats <= MAX_REPEATS:
         from .errors import CliError
 
-        raise CliError(f"--repeats must be >= 1, got {args.repeats}")
+        raise CliError(f"--repeats must be in 1..{MAX_REPEATS}, got {args.repeats}")
     result = measure_kernel(args.repeats)
     result["envs"] = measure_envs(args.repeats)
     if args.json:

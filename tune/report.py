@@ -34,8 +34,10 @@ TABLE_METRICS = (
 
 
 def write_json(path: str | os.PathLike, doc: dict) -> None:
-    """Write a JSON document atomically, indented."""
-    write_atomic_text(path, lambda f: f.write(json.dumps(doc, indent=2) + "\n"))
+    """Write a JSON document atomically, indented; ValueError (before anything is written) if it
+    holds a non-finite number, which JSON cannot."""
+    text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    write_atomic_text(path, lambda f: f.write(text))
 
 
 def write_csv(path: str | os.PathLike, header: Sequence[str], rows: Sequence[Sequence]) -> None:

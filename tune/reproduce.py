@@ -22,6 +22,7 @@ from wmr_gym.controllers import Gains
 from wmr_gym.simulation import Trajectory
 
 from .figures import plot_run
+from .paths import probe_folder
 from .report import pyplot, save_figure
 
 # What the paper reports (abstract and sec. 7): peak torque [N m] and the PID's settling time [s].
@@ -331,6 +332,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    probe_folder("--out", os.path.join(probe_folder("--out", args.out), "figures"))
     path = run_reproduction(args.out)
     print(f"wrote {path}")
     return 0

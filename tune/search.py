@@ -4,15 +4,17 @@ checkpoint (:mod:`tune.checkpoint`), until the budget is spent.
 
 Budget accounting: one evaluation is one candidate (over all scenarios); a run has
 ``budget // popsize`` generations, fewer only if the optimiser's ``stop()`` says it is done first.
-SIGINT finishes the current generation, writes the checkpoint and the best-so-far outputs
-(:mod:`tune.outputs`) and ends the search with status ``"interrupted"``; resuming continues from
+SIGINT (and SIGTERM, which the command line maps onto it) finishes the current generation, writes
+the checkpoint and the best-so-far outputs (:mod:`tune.outputs`) and ends the search with status
+``"interrupted"``; one that arrives after the last generation lets the outputs be written and
+then raises KeyboardInterrupt; a second one raises KeyboardInterrupt at once, leaving every file
+complete (they are written atomically) and the last generation's checkpoint; resuming continues from
 the checkpoint to the same budget and ends with exactly the result of an uninterrupted run with
 the same seed (the history's wall-time column aside).
 """
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -26,12 +28,11 @@ import numpy as np
 from wmr_gym.controllers import gains_class
 
 from .checkpoint import load_checkpoint, save_checkpoint
+from .cli import raise_interrupt
 from .objective import Objective
 from .outputs import summary_document, write_outputs
 from .settings import SearchConfig
 from .state import SearchResult, SearchState, new_state
-
-INTERRUPTED_STATUS = 130  # 128 + SIGINT, the shell's convention
 
 
 def step(state: SearchState, objective: Objective) -> None:
@@ -73,7 +74,7 @@ class _StopOnSigint:
 
     def _handle(self, signum, frame) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            raise_interrupt(signum, frame)
         self.requested = True
 
     def __enter__(self) -> _StopOnSigint:
@@ -135,12 +136,16 @@ def run_search(
             "warmup_s": warmup_s,
             "search_s": search_s,
             "evaluations_this_run": run_evals,
-            "evaluations_per_s": run_evals / search_s if search_s > 0 else math.nan,
+            "evaluations_per_s": run_evals / search_s if search_s > 0 else None,
         }
         summary = summary_document(config, state, status, best, paper, hand)
         result = SearchResult(config, state, status, best, hand, summary, timing)
         if out is not None:
             write_outputs(Path(out), result, objective)
+        if sigint.requested and status == "complete":
+            # SIGINT while the last generation or the outputs were being written: the outputs
+            # are complete, and the command stops here (exit status 130) as asked.
+            raise KeyboardInterrupt
     return result
 
 

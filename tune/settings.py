@@ -19,6 +19,12 @@ PAPER_SCENARIOS = ("paper-origin", "paper-offset")
 PAPER_TORQUE_LIMIT = 0.3  # N m: the PID torque peak the paper reports (sec. 6.2)
 DEFAULT_BUDGET = 1500
 NSGA2_OBJECTIVES = ("tracking_cost", "energy_cost")
+# Work caps, checked before any work. A generation's batched rollout needs about 1.5 kB per
+# candidate and scenario (15 MB per scenario at the popsize cap, plus the optimiser's own
+# O(popsize x gains^2) work); a checkpoint holds every candidate told, about 100 B each (10 MB at
+# the budget cap), and is rewritten after every generation.
+MAX_BUDGET = 100_000  # evaluations of one search
+MAX_POPSIZE = 10_000  # candidates per generation
 
 
 @dataclass(frozen=True)

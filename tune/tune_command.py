@@ -21,12 +21,21 @@ from wmr_gym.controllers import CONTROLLERS, gains_class
 
 from .args import add_torque_limit_option
 from .checkpoint import load_checkpoint
+from .cli import INTERRUPTED_STATUS
 from .errors import CliError
 from .gains_io import resolve_gains_arg
 from .optimizers import OPTIMIZERS, default_popsize, min_popsize
 from .outputs import print_result
-from .search import INTERRUPTED_STATUS, run_search
-from .settings import DEFAULT_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
+from .paths import probe_folder
+from .search import run_search
+from .settings import (
+    DEFAULT_BUDGET,
+    MAX_BUDGET,
+    MAX_POPSIZE,
+    PAPER_SCENARIOS,
+    PAPER_TORQUE_LIMIT,
+    SearchConfig,
+)
 
 
 def add_parser(sub) -> None:
@@ -104,6 +113,10 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
         raise CliError(
             f"--popsize must be >= {min_popsize(args.optimizer)} for {args.optimizer}, got {popsize}"
         )
+    if popsize > MAX_POPSIZE:
+        raise CliError(f"--popsize must be <= {MAX_POPSIZE}, got {popsize}")
+    if args.budget > MAX_BUDGET:
+        raise CliError(f"--budget must be <= {MAX_BUDGET} evaluations, got {args.budget}")
     if args.budget < popsize:
         raise CliError(
             f"--budget {args.budget} is below one generation ({popsize} evaluations); "
@@ -132,23 +145,17 @@ def default_out(config: SearchConfig) -> Path:
     return Path("results") / "tune" / f"{config.controller}-{config.optimizer}"
 
 
-def check_out_dir(out: Path) -> None:
-    """CliError if ``out`` exists and is not a folder, or cannot be created."""
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {os.fspath(out)!r} exists and is not a folder")
-    parent = next((p for p in [out, *out.parents] if p.exists()), Path("."))
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise CliError(f"--out {os.fspath(out)!r}: {os.fspath(parent)!r} is not writable")
-
-
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
-    out = Path(args.out) if args.out else default_out(config)
-    check_out_dir(out)
+    out = Path(args.out) if args.out is not None else default_out(config)
+    if args.out == "":
+        raise CliError("--out must not be empty")
     state = load_checkpoint(out, config) if args.resume else None
+    probe_folder("--out", out)
     result = run_search(config, out, resume=args.resume, progress=not args.no_progress, state=state)
     if args.json:
-        print(json.dumps({**result.summary, "out": os.fspath(out), "timing": result.timing}))
+        doc = {**result.summary, "out": os.fspath(out), "timing": result.timing}
+        print(json.dumps(doc, allow_nan=False))
     else:
         print_result(result, out)
     return INTERRUPTED_STATUS if result.status == "interrupted" else 0
