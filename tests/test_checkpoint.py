@@ -1,10 +1,13 @@
-"""Resuming from a checkpoint that cannot be resumed: missing, unreadable, corrupt, truncated or
-foreign (another object, another version, other settings). Each is refused with a CliError whose
+"""Resuming from a checkpoint that cannot be resumed: missing, unreadable, corrupt, truncated,
+altered (checksum), a pickle (never unpickled), foreign (another archive, another version, other
+settings) or wrongly shaped. Each is refused with a CliError whose
 one line names the file and the problem; on the command line that is exit status 2 without a
 traceback, and the file and the folder are left as they were."""
 
 from __future__ import annotations
 
+import io
+import json
 import os
 import pickle
 import re
@@ -12,7 +15,7 @@ import re
 import numpy as np
 import pytest
 
-from tune.checkpoint import CHECKPOINT, CHECKPOINT_VERSION, load_checkpoint
+from tune.checkpoint import CHECKPOINT, CHECKPOINT_VERSION, _digest, load_checkpoint
 from tune.cli import build_parser, main
 from tune.errors import CliError
 from tune.tune_command import config_from_args
@@ -64,62 +67,113 @@ def test_random_bytes_are_refused_as_corrupt(tmp_path, capsys):
     refused(tmp_path, capsys, np.random.default_rng(0).bytes(4096), CORRUPT)
 
 
-@pytest.mark.parametrize(
-    ("seed", "error"),
-    [
-        (0, "UnpicklingError: invalid load key"),
-        (35, "UnicodeDecodeError: 'utf-8' codec can't decode"),
-        (38, "OverflowError: BINBYTES exceeds"),
-        (73, "ValueError: could not convert string to int"),
-    ],
-)
-def test_garbage_after_a_pickle_header_is_refused_as_corrupt(tmp_path, capsys, seed, error):
-    data = pickle.PROTO + bytes([4]) + np.random.default_rng(seed).bytes(2048)
-    refused(tmp_path, capsys, data, f"{CORRUPT} ({error}")
-
-
 @pytest.mark.parametrize("keep", [0.0, 0.1, 0.5, 0.99])
 def test_a_truncated_checkpoint_is_refused_as_corrupt(tmp_path, capsys, checkpoint_bytes, keep):
     data = checkpoint_bytes[: int(keep * len(checkpoint_bytes))]
     refused(tmp_path, capsys, data, CORRUPT)
 
 
-@pytest.mark.parametrize(
-    ("data", "error"),
-    [
-        (b"cno_such_module\nState\n.", "ModuleNotFoundError: No module named 'no_such_module'"),
-        (b"ctune.state\nNoSuchState\n.", "AttributeError: Can't get attribute 'NoSuchState'"),
-    ],
-)
-def test_a_pickle_naming_code_this_tuner_lacks_is_refused(tmp_path, capsys, data, error):
-    refused(tmp_path, capsys, data, f"{CORRUPT} ({error}")
+class _Boom:
+    def __reduce__(self):
+        return (os.system, ("touch PWNED",))
+
+
+def test_a_pickle_is_never_unpickled(tmp_path, capsys, monkeypatch):
+    """A crafted pickle (as checkpoint.npz, or as the old checkpoint.pkl) runs no code."""
+    monkeypatch.chdir(tmp_path)
+    refused(tmp_path, capsys, pickle.dumps(_Boom()), CORRUPT)
+    buffer = io.BytesIO()
+    np.savez(buffer, meta=np.array([_Boom()], dtype=object), sha256=np.zeros(3))
+    (tmp_path / "b").mkdir()
+    refused(tmp_path / "b", capsys, buffer.getvalue(), "Object arrays cannot be loaded")
+    out = tmp_path / "legacy"
+    out.mkdir()
+    (out / "checkpoint.pkl").write_bytes(pickle.dumps(_Boom()))
+    assert main([*ARGS, "--budget", "20", "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is a pickle checkpoint of an earlier version" in err
+    assert not (tmp_path / "PWNED").exists()
+
+
+def archive(arrays: dict) -> bytes:
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def entries(data: bytes) -> dict:
+    with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+def with_meta(data: bytes, **changes) -> bytes:
+    """The checkpoint with its meta JSON changed and its checksum made right again."""
+    arrays = entries(data)
+    meta = json.loads(arrays.pop("meta").tobytes())
+    meta.update(changes)
+    meta_bytes = json.dumps(meta).encode()
+    arrays.pop("sha256")
+    digest = _digest(meta_bytes, arrays)
+    arrays["meta"] = np.frombuffer(meta_bytes, np.uint8)
+    arrays["sha256"] = np.frombuffer(digest.encode(), np.uint8)
+    return archive(arrays)
+
+
+def test_a_checkpoint_altered_by_one_byte_fails_its_checksum(tmp_path, capsys, checkpoint_bytes):
+    arrays = entries(checkpoint_bytes)
+    arrays["told_cost"] = arrays["told_cost"].copy()
+    arrays["told_cost"][0] = np.nextafter(arrays["told_cost"][0], 0)
+    refused(tmp_path, capsys, archive(arrays), "fails its checksum (altered or damaged)")
 
 
 @pytest.mark.parametrize(
-    ("payload", "message"),
+    ("arrays", "message"),
     [
-        ([1, 2, 3], "is not a tune checkpoint (it holds a list)"),
-        ({"version": CHECKPOINT_VERSION}, "is not a tune checkpoint (it holds a dict)"),
+        ({"x": np.zeros(3)}, "is not a tune checkpoint (no meta and sha256 entries)"),
         (
-            {"version": CHECKPOINT_VERSION, "settings": {}, "state": "a string"},
-            "is not a tune checkpoint (no settings and search state)",
+            {"meta": np.frombuffer(b"[1, 2]", np.uint8),
+             "sha256": np.frombuffer(_digest(b"[1, 2]", {}).encode(), np.uint8)},
+            "is not a tune checkpoint (format None)",
         ),
         (
-            {"version": 1, "settings": {}, "state": None},
-            f"is a version 1 checkpoint; this tuner reads version {CHECKPOINT_VERSION}; "
-            "run again without --resume",
+            {"meta": np.frombuffer(b"\xff", np.uint8),
+             "sha256": np.frombuffer(_digest(b"\xff", {}).encode(), np.uint8)},
+            "is not a tune checkpoint (its meta is not JSON)",
         ),
     ],
-)
-def test_a_foreign_pickle_is_refused(tmp_path, capsys, payload, message):
-    refused(tmp_path, capsys, pickle.dumps(payload), message)
+)  # fmt: skip
+def test_a_foreign_archive_is_refused(tmp_path, capsys, arrays, message):
+    refused(tmp_path, capsys, archive(arrays), message)
 
 
 def test_a_checkpoint_of_another_version_is_refused(tmp_path, capsys, checkpoint_bytes):
-    payload = pickle.loads(checkpoint_bytes)
-    payload["version"] = CHECKPOINT_VERSION + 1
-    message = f"is a version {CHECKPOINT_VERSION + 1} checkpoint"
-    refused(tmp_path, capsys, pickle.dumps(payload), message)
+    data = with_meta(checkpoint_bytes, version=CHECKPOINT_VERSION + 1)
+    refused(tmp_path, capsys, data, f"is a version {CHECKPOINT_VERSION + 1} checkpoint")
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"told_sizes": [10, 9]}, "does not rebuild a search with these settings"),
+        ({"generation": "x"}, "does not rebuild a search with these settings (ValueError"),
+        ({"optimizer": "ga"}, "(ValueError: optimizer 'ga', not 'cmaes')"),
+        ({"evaluations": 30}, "(ValueError: 20 evaluations replayed, 30 saved)"),
+    ],
+)
+def test_a_wrongly_shaped_payload_is_refused(tmp_path, capsys, checkpoint_bytes, changes, message):
+    refused(tmp_path, capsys, with_meta(checkpoint_bytes, **changes), message)
+
+
+def test_a_log_that_does_not_replay_is_refused(tmp_path, capsys, checkpoint_bytes):
+    arrays = entries(checkpoint_bytes)
+    meta = arrays.pop("meta").tobytes()
+    arrays.pop("sha256")
+    arrays["told_x"] = arrays["told_x"] * 0.5
+    arrays["meta"] = np.frombuffer(meta, np.uint8)
+    arrays["sha256"] = np.frombuffer(
+        _digest(meta, {k: v for k, v in arrays.items() if k != "meta"}).encode(), np.uint8
+    )
+    refused(tmp_path, capsys, archive(arrays), "generation 1 asked again differs from the one told")
 
 
 @pytest.mark.parametrize(
@@ -142,7 +196,7 @@ def test_a_checkpoint_that_cannot_be_read_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     (out / CHECKPOINT).mkdir(parents=True)  # a folder where the file should be
     args = [*ARGS, "--budget", "20", "--out", str(out), "--resume"]
-    with pytest.raises(CliError, match=r"^--resume: cannot read checkpoint '.*checkpoint\.pkl': "):
+    with pytest.raises(CliError, match=r"^--resume: cannot read checkpoint '.*checkpoint\.npz': "):
         load_checkpoint(out, config_from_args(build_parser().parse_args(args)))
     assert main(args) == 2
     err = capsys.readouterr().err

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import pickle
 import signal
 import subprocess
 import sys
@@ -16,12 +15,14 @@ import pytest
 
 import wmr_gym
 from tune import main_job, reproduce
-from tune.cli import main
+from tune.checkpoint import load_checkpoint
+from tune.cli import build_parser, main
 from tune.objective import Objective
 from tune.optimizers import CMAES, OPTIMIZERS, make_optimizer
 from tune.report import non_dominated
 from tune.search import run_search
 from tune.settings import SearchConfig
+from tune.tune_command import config_from_args
 
 SCENARIOS = ("paper-origin", "paper-offset")
 
@@ -243,12 +244,12 @@ def test_resume_ends_exactly_like_an_uninterrupted_run(tmp_path, name):
 
 def test_outputs_of_a_run(tmp_path):
     out = tmp_path / "run"
-    rc = main(["tune", "--controller", "pid", "--optimizer", "nsga2", "--budget", "60",
-               "--popsize", "12", "--out", str(out), "--no-progress"])  # fmt: skip
-    assert rc == 0
+    args = ["tune", "--controller", "pid", "--optimizer", "nsga2", "--budget", "60",
+            "--popsize", "12", "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
     names = {p.name for p in out.iterdir()}
     assert names == {"best_gains.json", "history.csv", "summary.json", "convergence.png",
-                     "pareto.csv", "pareto.png", "checkpoint.pkl"}  # fmt: skip
+                     "pareto.csv", "pareto.png", "checkpoint.npz"}  # fmt: skip
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= {"settings", "best", "hand_tuned"}
     assert summary["settings"]["scenarios"] == list(SCENARIOS)
@@ -262,8 +263,8 @@ def test_outputs_of_a_run(tmp_path):
     pareto = np.loadtxt(out / "pareto.csv", delimiter=",", skiprows=1, ndmin=2)
     objectives = pareto[:, 9:11]
     assert len(non_dominated(objectives)) == len(objectives)
-    checkpoint = pickle.loads((out / "checkpoint.pkl").read_bytes())
-    assert checkpoint["state"].generation == 5
+    cfg = config_from_args(build_parser().parse_args(args))
+    assert load_checkpoint(out, cfg).generation == 5
 
 
 def test_non_dominated_keeps_the_front_once():
@@ -354,7 +355,7 @@ def test_sigint_writes_checkpoint_and_best_so_far_and_exits_130(tmp_path):
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 120
-        while not (out / "checkpoint.pkl").exists():
+        while not (out / "checkpoint.npz").exists():
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
@@ -366,7 +367,9 @@ def test_sigint_writes_checkpoint_and_best_so_far_and_exits_130(tmp_path):
     assert "--resume" in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
-    state = pickle.loads((out / "checkpoint.pkl").read_bytes())["state"]
+    args = ["tune", "--controller", "backstepping", "--scenario", "paper-origin", "--budget",
+            "20000", "--out", str(out)]  # fmt: skip
+    state = load_checkpoint(out, config_from_args(build_parser().parse_args(args)))
     assert 1 <= state.generation < 2000 and state.generation == summary["generations"]
     for name in ("best_gains.json", "history.csv", "convergence.png"):
         assert (out / name).exists()

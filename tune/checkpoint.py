@@ -1,69 +1,140 @@
-"""The search checkpoint ``checkpoint.pkl``: a pickled ``{"version", "settings", "state"}``.
+"""The search checkpoint ``checkpoint.npz``: data only, never code.
+
+An uncompressed ``numpy.savez`` archive, read back with ``allow_pickle=False``:
+
+- ``meta``: UTF-8 JSON (no NaN or Infinity) with the format name, the version, the settings the
+  search was run with, the generation count, the history, the wall time so far, the optimiser's
+  name, its evaluation count and best cost, and the sizes of the generations told;
+- ``told_x``, ``told_cost`` (and ``told_objectives`` for nsga2): every candidate told, generation
+  after generation. pycma's and pymoo's states are not written out: :meth:`Optimizer.replay`
+  rebuilds them bit for bit from the seed and this log;
+- ``best_*``: the best candidate's :class:`~tune.objective.Evaluation`; ``archive_*``: nsga2's
+  archive;
+- ``sha256``: the SHA-256 of everything above (the JSON bytes, then each array's name, dtype,
+  shape and bytes, in name order).
 
 Written atomically after every generation; ``--resume`` loads it only if it is a checkpoint of
-this version written with the same settings. Loading a file that is missing, unreadable, corrupt,
-truncated, not a checkpoint, of another version or of other settings raises a one-line CliError
-naming the file and the problem. Unpickling runs code named in the file: resume only from folders
-this tuner wrote.
+this format and version, unaltered (checksum), written with the same settings, and its log
+replays. Anything else (missing, unreadable, corrupt, truncated, another format, the pickle
+``checkpoint.pkl`` of earlier versions, another version, other settings) is refused with a
+one-line CliError naming the file and the problem.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 import os
-import pickle
+import zipfile
 from pathlib import Path
+
+import numpy as np
 
 from wmr_gym.atomic import write_atomic_bytes
 
 from .errors import CliError
+from .objective import Evaluation
 from .settings import SearchConfig
-from .state import SearchState
+from .state import SearchState, new_state
 
-CHECKPOINT = "checkpoint.pkl"
-CHECKPOINT_VERSION = 2  # 2: the best so far lives in the optimiser's result (was state.best_x)
+CHECKPOINT = "checkpoint.npz"
+LEGACY_CHECKPOINT = "checkpoint.pkl"
+CHECKPOINT_FORMAT = "wmr-gym tune checkpoint"
+CHECKPOINT_VERSION = 3  # 3: JSON and arrays with a checksum, optimisers replayed (2: a pickle)
+MAX_CHECKPOINT_BYTES = 2**31  # far above what the budget cap needs (about 100 B per evaluation)
 
 
 def checkpoint_path(out: str | os.PathLike) -> Path:
     return Path(out) / CHECKPOINT
 
 
+def _digest(meta: bytes, arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256(meta)
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"\0{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def checkpoint_bytes(config: SearchConfig, state: SearchState) -> bytes:
+    """The checkpoint file's bytes for ``state`` of a search with ``config``."""
+    opt = state.optimizer
+    arrays: dict[str, np.ndarray] = {}
+    if opt.told:
+        arrays["told_x"] = np.concatenate([x for x, _, _ in opt.told])
+        arrays["told_cost"] = np.concatenate([c for _, c, _ in opt.told])
+        if opt.n_objectives > 1:
+            arrays["told_objectives"] = np.concatenate([o for _, _, o in opt.told])
+    metric_names = []
+    if state.best is not None:
+        b = state.best
+        arrays.update(
+            best_gains=b.gains,
+            best_cost=b.cost,
+            best_scenario_cost=b.scenario_cost,
+            best_objectives=b.objectives,
+        )
+        metric_names = list(b.metrics)
+        for i, name in enumerate(metric_names):
+            arrays[f"best_metric_{i}"] = np.asarray(b.metrics[name])
+    if state.archive is not None:
+        arrays.update(
+            {f"archive_{k}": np.asarray(v, dtype=float) for k, v in state.archive.items()}
+        )
+    meta = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "settings": config.settings(),
+        "generation": state.generation,
+        "history": state.history,
+        "elapsed_s": state.elapsed_s,
+        "optimizer": opt.name,
+        "evaluations": opt.result.evaluations,
+        "best_cost": opt.result.best_cost if state.best is not None else None,
+        "told_sizes": [len(x) for x, _, _ in opt.told],
+        "best_metrics": metric_names,
+        "archive": sorted(state.archive) if state.archive is not None else None,
+    }
+    meta_bytes = json.dumps(meta, allow_nan=False, sort_keys=True).encode()
+    arrays["meta"] = np.frombuffer(meta_bytes, dtype=np.uint8)
+    digest = _digest(meta_bytes, {k: v for k, v in arrays.items() if k != "meta"})
+    arrays["sha256"] = np.frombuffer(digest.encode(), dtype=np.uint8)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
 def save_checkpoint(out: str | os.PathLike, config: SearchConfig, state: SearchState) -> None:
-    """Pickle the state with the settings it belongs to, atomically."""
-    payload = {"version": CHECKPOINT_VERSION, "settings": config.settings(), "state": state}
-    write_atomic_bytes(checkpoint_path(out), pickle.dumps(payload))
+    """Write the checkpoint of ``state`` atomically."""
+    write_atomic_bytes(checkpoint_path(out), checkpoint_bytes(config, state))
 
 
 def load_checkpoint(out: str | os.PathLike, config: SearchConfig) -> SearchState:
     """The state in ``out``'s checkpoint; CliError if it cannot be resumed with ``config``."""
     path = checkpoint_path(out)
     name = repr(os.fspath(path))
+    legacy = Path(out) / LEGACY_CHECKPOINT
+    if not path.exists() and not path.is_symlink() and legacy.exists():
+        raise CliError(
+            f"--resume: {os.fspath(legacy)!r} is a pickle checkpoint of an earlier version, "
+            "which this tuner does not load (unpickling can run code); run again without --resume"
+        )
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as f:
+            data = f.read(MAX_CHECKPOINT_BYTES + 1)
     except FileNotFoundError:
         raise CliError(f"--resume: no checkpoint {name}") from None
     except OSError as exc:
         raise CliError(f"--resume: cannot read checkpoint {name}: {exc.strerror}") from None
-    try:
-        payload = pickle.loads(data)
-    # A corrupt or truncated pickle can fail in any of the unpickler's steps (opcodes, imports,
-    # constructors), each with its own exception type.
-    except Exception as exc:
-        raise CliError(
-            f"--resume: {name} is corrupt or truncated, not a readable checkpoint "
-            f"({type(exc).__name__}: {_one_line(exc)})"
-        ) from None
-    if not (isinstance(payload, dict) and {"version", "settings", "state"} <= set(payload)):
-        raise CliError(
-            f"--resume: {name} is not a tune checkpoint (it holds a {type(payload).__name__})"
-        )
-    if payload["version"] != CHECKPOINT_VERSION:
-        raise CliError(
-            f"--resume: {name} is a version {payload['version']!r} checkpoint; this tuner reads "
-            f"version {CHECKPOINT_VERSION}; run again without --resume"
-        )
-    saved, now = payload["settings"], config.settings()
-    if not (isinstance(saved, dict) and isinstance(payload["state"], SearchState)):
-        raise CliError(f"--resume: {name} is not a tune checkpoint (no settings and search state)")
+    if len(data) > MAX_CHECKPOINT_BYTES:
+        raise CliError(f"--resume: {name} is larger than any checkpoint ({len(data)} bytes)")
+    arrays = _read_arrays(data, name)
+    meta = _read_meta(arrays, name)
+    saved, now = meta["settings"], config.settings()
+    if not isinstance(saved, dict):
+        raise CliError(f"--resume: {name} is not a tune checkpoint (no settings)")
     differ = [k for k in sorted(set(saved) | set(now)) if saved.get(k) != now.get(k)]
     if differ:
         raise CliError(
@@ -71,8 +142,103 @@ def load_checkpoint(out: str | os.PathLike, config: SearchConfig) -> SearchState
             f"({', '.join(f'{k}: {saved.get(k)!r} there, {now.get(k)!r} now' for k in differ)}); "
             "resume with the same options"
         )
-    return payload["state"]
+    try:
+        return _rebuild(config, meta, arrays)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise CliError(
+            f"--resume: {name} does not rebuild a search with these settings "
+            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+        ) from None
 
 
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split()) or "no message"
+def _read_arrays(data: bytes, name: str) -> dict[str, np.ndarray]:
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    # A corrupt or truncated archive can fail in the zip reader, the .npy header parser or the
+    # array reader (each with its own exception type); none of them runs code from the file.
+    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise CliError(
+            f"--resume: {name} is corrupt or truncated, not a readable checkpoint "
+            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200] or 'no message'})"
+        ) from None
+    if not isinstance(arrays, dict) or not {"meta", "sha256"} <= set(arrays):
+        raise CliError(f"--resume: {name} is not a tune checkpoint (no meta and sha256 entries)")
+    return arrays
+
+
+def _read_meta(arrays: dict[str, np.ndarray], name: str) -> dict:
+    meta_array, digest = arrays.pop("meta"), arrays.pop("sha256")
+    if meta_array.dtype != np.uint8 or digest.dtype != np.uint8 or meta_array.ndim != 1:
+        raise CliError(f"--resume: {name} is not a tune checkpoint (meta and sha256 not bytes)")
+    meta_bytes = meta_array.tobytes()
+    if _digest(meta_bytes, arrays) != digest.tobytes().decode("ascii", "replace"):
+        raise CliError(f"--resume: {name} fails its checksum (altered or damaged); not resumed")
+    try:
+        meta = json.loads(meta_bytes.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        raise CliError(
+            f"--resume: {name} is not a tune checkpoint (its meta is not JSON)"
+        ) from None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        raise CliError(f"--resume: {name} is not a tune checkpoint (format {_field(meta)})")
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise CliError(
+            f"--resume: {name} is a version {meta.get('version')!r} checkpoint; this tuner reads "
+            f"version {CHECKPOINT_VERSION}; run again without --resume"
+        )
+    return meta
+
+
+def _field(meta: object) -> str:
+    value = meta.get("format") if isinstance(meta, dict) else None
+    return repr(value)[:60]
+
+
+def _rebuild(config: SearchConfig, meta: dict, arrays: dict[str, np.ndarray]) -> SearchState:
+    """The state the checkpoint describes: a fresh state of ``config`` whose optimiser is replayed
+    through the told log, with the counts, history, best and archive read back."""
+    objective = config.objective()
+    state = new_state(config, objective)
+    opt = state.optimizer
+    if meta["optimizer"] != opt.name:
+        raise ValueError(f"optimizer {meta['optimizer']!r}, not {opt.name!r}")
+    sizes = [int(n) for n in meta["told_sizes"]]
+    told = []
+    if sizes:
+        bounds = np.cumsum([0, *sizes])
+        x, cost = arrays["told_x"], arrays["told_cost"]
+        objectives = arrays.get("told_objectives")
+        if x.shape != (bounds[-1], objective.n_free) or cost.shape != (bounds[-1],):
+            raise ValueError(f"told arrays of shapes {x.shape} and {cost.shape}")
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            told.append(
+                (
+                    x[a:b].astype(float),
+                    cost[a:b].astype(float),
+                    None if objectives is None else objectives[a:b].astype(float),
+                )
+            )
+    opt.replay(told)
+    if opt.result.evaluations != meta["evaluations"]:
+        raise ValueError(
+            f"{opt.result.evaluations} evaluations replayed, {meta['evaluations']} saved"
+        )
+    state.generation = int(meta["generation"])
+    if state.generation != len(sizes) or not isinstance(meta["history"], list):
+        raise ValueError(f"{state.generation} generations, {len(sizes)} told")
+    state.history = meta["history"]
+    state.elapsed_s = float(meta["elapsed_s"])
+    if sizes:
+        state.best = Evaluation(
+            gains=arrays["best_gains"].astype(float),
+            cost=arrays["best_cost"].astype(float),
+            scenario_cost=arrays["best_scenario_cost"].astype(float),
+            metrics={m: arrays[f"best_metric_{i}"] for i, m in enumerate(meta["best_metrics"])},
+            objectives=arrays["best_objectives"].astype(float),
+        )
+        if float(state.best.cost[0]) != opt.result.best_cost:
+            raise ValueError("the best evaluation saved is not the best candidate replayed")
+    if state.archive is not None:
+        state.archive = {k: arrays[f"archive_{k}"].astype(float) for k in state.archive}
+    return state

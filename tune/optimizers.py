@@ -3,8 +3,10 @@
 Every optimiser searches the box [-1, 1]^k of normalised log-gain coordinates (see
 :mod:`tune.objective`), asks for one generation of candidates at a time and is told their costs.
 All randomness comes from one ``np.random.Generator`` per optimiser, seeded from ``seed`` and held
-inside the optimiser object, so that pickling the object checkpoints its RNG state too and a
-resumed search draws exactly what an uninterrupted one would.
+inside the optimiser object, so that the optimiser's state after any number of generations is a
+function of its settings and of what it was told: it keeps that log (``told``), and
+:meth:`Optimizer.replay` rebuilds the state, bit for bit, from it. That is how a checkpoint
+stores pycma's and pymoo's states without pickling them.
 
 As in pycma's ask/tell protocol, ``tell`` takes the candidates with their costs and updates the
 optimiser from those candidates (they may differ from what ``ask`` returned), ``result`` is the
@@ -99,6 +101,7 @@ class Optimizer(ABC):
         self.popsize = popsize
         self.seed = seed
         self._result = OptimizerResult(None, math.inf, 0)
+        self.told: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
 
     @abstractmethod
     def ask(self) -> np.ndarray:
@@ -120,6 +123,7 @@ class Optimizer(ABC):
                 f"got {None if objectives is None else np.shape(objectives)}"
             )
         self._tell(x, cost, objectives)
+        self.told.append((x, cost, None if objectives is None else np.array(objectives, float)))
         best = self._result
         i = int(np.argmin(cost))
         if cost[i] < best.best_cost:
@@ -129,6 +133,18 @@ class Optimizer(ABC):
     @abstractmethod
     def _tell(self, x: np.ndarray, cost: np.ndarray, objectives: np.ndarray | None) -> None:
         """Update the optimiser's own state from the told (already checked) arrays."""
+
+    def replay(self, told: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> None:
+        """Bring a fresh optimiser (same name, start, popsize and seed) to the state it had after
+        being told ``told``, one generation at a time, by asking and telling again: every draw
+        comes from the optimiser's seeded Generator, so the state is the same to the bit.
+        ValueError if a generation asked differs from the one told (another version of pycma or
+        pymoo, or a log of another search)."""
+        for g, (x, cost, objectives) in enumerate(told):
+            asked = self.ask()
+            if asked.shape != x.shape or not np.array_equal(asked, x):
+                raise ValueError(f"generation {g + 1} asked again differs from the one told")
+            self.tell(x, cost, objectives)
 
     @property
     def result(self) -> OptimizerResult:

@@ -6,7 +6,7 @@ The search itself is :mod:`tune.search`; this module turns the command line into
 so bad input writes nothing. SIGINT ends the run with exit status 130 after writing the checkpoint
 and the best-so-far outputs; ``--resume`` continues from the checkpoint in ``--out``.
 
-Outputs in ``--out``: see :mod:`tune.outputs`, plus ``checkpoint.pkl`` (:mod:`tune.checkpoint`).
+Outputs in ``--out``: see :mod:`tune.outputs`, plus ``checkpoint.npz`` (:mod:`tune.checkpoint`).
 """
 
 from __future__ import annotations
