@@ -5,15 +5,17 @@ status 130 and the one line ``interrupted``, never a traceback."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
-from tune import bench_optimizers, search
+from tune import bench_optimizers, main_job, search, tune_command
 from tune.cli import main
 
 
@@ -53,7 +55,7 @@ def test_tune_out_that_cannot_be_written_is_one_line_before_any_work(
     tmp_path, capsys, bad_places, place, monkeypatch
 ):
     out, fragment = bad_places[place]
-    monkeypatch.setattr(search, "run_search", lambda *a, **k: pytest.fail("work started"))
+    monkeypatch.setattr(tune_command, "run_search", lambda *a, **k: pytest.fail("work started"))
     before = snapshot(tmp_path)
     args = ["tune", "--controller", "pid", "--budget", "20", "--no-progress", "--out", out]
     assert main(args) == 2
@@ -92,7 +94,7 @@ def test_main_job_refuses_a_results_latest_that_is_a_file(tmp_path, capsys, monk
     monkeypatch.chdir(tmp_path)
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "latest").write_text("not a folder")
-    monkeypatch.setattr(search, "run_search", lambda *a, **k: pytest.fail("work started"))
+    monkeypatch.setattr(main_job, "run_search", lambda *a, **k: pytest.fail("work started"))
     assert main([]) == 2
     one_line_error(capsys, "'results/latest' exists and is not a folder")
     assert (tmp_path / "results" / "latest").read_text() == "not a folder"
@@ -211,9 +213,99 @@ def test_a_signal_during_imports_or_compilation_is_exit_130_without_traceback(tm
     status, stdout, stderr = run_interrupted(
         ["evaluate", "--controller", "pid", "--save-trajectory", "t.csv"], delay, (sig,), tmp_path
     )
-    assert "Traceback" not in stderr
+    assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
     if status == 0:  # finished before the signal arrived
         assert (tmp_path / "t.csv").exists()
     else:
-        assert status == 130 and stderr.strip().splitlines()[-1] == "interrupted"
+        assert status == 130 and stderr.strip().splitlines()[-1] == "interrupted", (status, stderr)
         assert not (tmp_path / "t.csv").exists()
+
+
+# --- one output folder, one run (class 5) --------------------------------------------------------
+
+TUNE = ["tune", "--controller", "backstepping", "--scenario", "paper-origin", "--no-progress"]
+
+
+@pytest.fixture
+def live_pid():
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    yield proc.pid
+    proc.kill()
+    proc.wait()
+
+
+def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, live_pid, monkeypatch):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "tune.lock").write_text(f"{live_pid}\n")
+    monkeypatch.setattr(search, "_run", lambda *a, **k: pytest.fail("work started"))
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 2
+    one_line_error(capsys, f"--out {str(out)!r} is in use by another run (pid {live_pid})")
+    assert (out / "tune.lock").read_text() == f"{live_pid}\n"
+
+
+def test_a_stale_lock_is_taken_over_and_the_lock_is_removed_at_the_end(tmp_path, capsys):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "tune.lock").write_text(dead.stdout)
+    seen = []
+    real = search._generations
+
+    def spy(config, objective, state, folder, **kw):
+        seen.append((Path(folder) / "tune.lock").read_text())
+        return real(config, objective, state, folder, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(search, "_generations", spy)
+        assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 0
+    assert seen == [f"{os.getpid()}\n"]
+    assert not (out / "tune.lock").exists()
+
+
+def test_two_concurrent_runs_into_one_folder_the_second_exits_2(tmp_path):
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    args = [sys.executable, "-m", "tune", *TUNE, "--budget", "20000", "--out", str(out)]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=env)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "checkpoint.npz").exists():
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        second = subprocess.run([*args, "--resume"], capture_output=True, text=True, env=env)
+        assert second.returncode == 2 and second.stdout == ""
+        assert second.stderr.count("\n") == 1
+        assert f"is in use by another run (pid {first.pid})" in second.stderr
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=60)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == 130 and not (out / "tune.lock").exists()
+
+
+def test_a_fresh_run_into_a_folder_with_a_checkpoint_needs_resume_or_overwrite(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 0
+    capsys.readouterr()
+    before = (out / "checkpoint.npz").read_bytes()
+    assert main([*TUNE, "--budget", "40", "--out", str(out)]) == 2
+    one_line_error(capsys, "holds the checkpoint of an earlier search; continue it with --resume "
+                   "or discard it with --overwrite")  # fmt: skip
+    assert (out / "checkpoint.npz").read_bytes() == before
+    assert main([*TUNE, "--budget", "40", "--out", str(out), "--resume", "--overwrite"]) == 2
+    one_line_error(capsys, "--resume and --overwrite exclude each other")
+    assert main([*TUNE, "--budget", "40", "--out", str(out), "--overwrite"]) == 0
+    assert json.loads((out / "summary.json").read_text())["evaluations"] == 40
+
+
+def test_a_run_into_an_nsga2_folder_removes_the_stale_front(tmp_path, capsys):
+    out = tmp_path / "run"
+    nsga2 = [*TUNE, "--optimizer", "nsga2", "--popsize", "8", "--budget", "16", "--out", str(out)]
+    assert main(nsga2) == 0
+    assert (out / "pareto.csv").exists() and (out / "pareto.png").exists()
+    assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
+    assert not (out / "pareto.csv").exists() and not (out / "pareto.png").exists()

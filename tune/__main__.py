@@ -9,8 +9,16 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _quiet() -> None:
+    """No signal interrupts the exit from here on (a late one finds the work done)."""
+    signal.setitimer(signal.ITIMER_REAL, 0)  # a deferred interrupt (cli.raise_interrupt)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 signal.signal(signal.SIGINT, _interrupt)
 signal.signal(signal.SIGTERM, _interrupt)
+status, interrupted = 130, False
 try:
     from . import cli
 
@@ -18,8 +26,14 @@ try:
     signal.signal(signal.SIGTERM, cli.sigterm_handler)
     status = cli.main()
 except KeyboardInterrupt:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a further Ctrl-C cannot cut this line short
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    interrupted = True
+for _ in range(100):
+    try:
+        _quiet()
+        break
+    except KeyboardInterrupt:  # arrived before _quiet took effect: the status stands
+        pass
+if interrupted:
     print("interrupted", file=sys.stderr)
     status = 130
 sys.exit(status)

@@ -1,7 +1,8 @@
 """What a search writes to its ``--out`` folder and prints.
 
 ``best_gains.json`` (a gains file for ``evaluate --gains``), ``history.csv``, ``summary.json``,
-``convergence.png`` and, for nsga2, ``pareto.csv`` and ``pareto.png``; the checkpoint is
+``convergence.png`` and, for nsga2, ``pareto.csv`` and ``pareto.png`` (which any other run into
+the folder removes, so no front of an earlier search stays beside its results); the checkpoint is
 :mod:`tune.checkpoint`'s.
 """
 
@@ -19,6 +20,8 @@ from .gains_io import gains_document
 from .objective import Evaluation, Objective
 from .settings import NSGA2_OBJECTIVES, SearchConfig
 from .state import SearchResult, SearchState
+
+PARETO_FILES = ("pareto.csv", "pareto.png")
 
 
 def summary_document(
@@ -72,7 +75,10 @@ def write_outputs(out: Path, result: SearchResult, objective: Objective) -> None
         hand_tuned_cost=float(hand.cost[0]),
         title=title,
     )
-    if state.archive is not None:
+    if state.archive is None:
+        for stale in PARETO_FILES:  # of an earlier nsga2 run into this folder
+            (out / stale).unlink(missing_ok=True)
+    else:
         a = state.archive
         front = report.non_dominated(a["objectives"])
         names = objective.cls.names()

@@ -29,6 +29,7 @@ from wmr_gym.controllers import gains_class
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .cli import raise_interrupt
+from .lock import folder_lock
 from .objective import Objective
 from .outputs import summary_document, write_outputs
 from .settings import SearchConfig
@@ -102,18 +103,33 @@ def run_search(
 
     Args:
         config: the settings.
-        out: output folder (created if missing), or None to write nothing.
+        out: output folder (created if missing, and locked while the search runs:
+            :func:`tune.lock.folder_lock`), or None to write nothing.
         resume: continue from ``out``'s checkpoint (or from ``state`` if given).
         progress: show a tqdm progress bar on stderr.
         should_stop: called after every generation's checkpoint; True stops the search as SIGINT
             does (status ``"interrupted"``).
-        state: a state already loaded with :func:`tune.checkpoint.load_checkpoint`.
+        state: a state already loaded with :func:`tune.checkpoint.load_checkpoint` (otherwise a
+            resumed search loads it once it holds the folder's lock).
     """
+    if out is None:
+        return _run(config, None, resume, progress, should_stop, state)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    with folder_lock(out):
+        return _run(config, out, resume, progress, should_stop, state)
+
+
+def _run(
+    config: SearchConfig,
+    out: str | os.PathLike | None,
+    resume: bool,
+    progress: bool,
+    should_stop: Callable[[SearchState], bool] | None,
+    state: SearchState | None,
+) -> SearchResult:
     objective = config.objective()
     if state is None:
         state = load_checkpoint(out, config) if resume else new_state(config, objective)
-    if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
     paper = gains_class(config.controller).paper()
     with _StopOnSigint() as sigint:
         t0 = time.perf_counter()

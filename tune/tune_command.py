@@ -20,7 +20,7 @@ import wmr_gym
 from wmr_gym.controllers import CONTROLLERS, gains_class
 
 from .args import add_torque_limit_option
-from .checkpoint import load_checkpoint
+from .checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
 from .cli import INTERRUPTED_STATUS
 from .errors import CliError
 from .gains_io import resolve_gains_arg
@@ -84,6 +84,11 @@ def add_parser(sub) -> None:
         "--out", default=None, help="output folder (default results/tune/CONTROLLER-OPTIMIZER)"
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in an --out that holds a checkpoint, discarding it",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object (summary and timing)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -150,9 +155,19 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else default_out(config)
     if args.out == "":
         raise CliError("--out must not be empty")
-    state = load_checkpoint(out, config) if args.resume else None
+    if args.resume and args.overwrite:
+        raise CliError("--resume and --overwrite exclude each other")
+    if not (args.resume or args.overwrite) and any(
+        (out / name).exists() for name in (CHECKPOINT, LEGACY_CHECKPOINT)
+    ):
+        raise CliError(
+            f"--out {os.fspath(out)!r} holds the checkpoint of an earlier search; continue it "
+            "with --resume or discard it with --overwrite"
+        )
+    if args.resume:
+        load_checkpoint(out, config)  # refused now, before anything is written
     probe_folder("--out", out)
-    result = run_search(config, out, resume=args.resume, progress=not args.no_progress, state=state)
+    result = run_search(config, out, resume=args.resume, progress=not args.no_progress)
     if args.json:
         doc = {**result.summary, "out": os.fspath(out), "timing": result.timing}
         print(json.dumps(doc, allow_nan=False))
