@@ -208,7 +208,7 @@ def run_interrupted(args, delay, signals=(signal.SIGINT,), cwd=None):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("delay", [0.3, 0.8])
+@pytest.mark.parametrize("delay", [0.3, pytest.param(0.8, marks=pytest.mark.slow)])
 def test_a_signal_during_imports_or_compilation_is_exit_130_without_traceback(tmp_path, sig, delay):
     status, stdout, stderr = run_interrupted(
         ["evaluate", "--controller", "pid", "--save-trajectory", "t.csv"], delay, (sig,), tmp_path
@@ -309,3 +309,85 @@ def test_a_run_into_an_nsga2_folder_removes_the_stale_front(tmp_path, capsys):
     assert (out / "pareto.csv").exists() and (out / "pareto.png").exists()
     assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
     assert not (out / "pareto.csv").exists() and not (out / "pareto.png").exists()
+
+
+# --- Ctrl-C at several moments of a search (class 3) ---------------------------------------------
+
+
+def outputs_complete_or_absent(out: Path, config_args: list[str]) -> list[str]:
+    """Every output in ``out`` is whole (JSON parses, CSV rows have the header's width, PNGs end
+    with IEND, the checkpoint resumes); returns the names present."""
+    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    assert not [n for n in present if n.startswith(".tmp-") or n == "tune.lock"], present
+    for name in present:
+        path = out / name
+        if name.endswith(".json"):
+            json.loads(path.read_text())
+        elif name.endswith(".csv"):
+            rows = [line.split(",") for line in path.read_text().splitlines()]
+            assert rows and all(len(r) == len(rows[0]) for r in rows)
+        elif name.endswith(".png"):
+            data = path.read_bytes()
+            assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
+    if "checkpoint.npz" in present:
+        from tune.checkpoint import load_checkpoint
+        from tune.cli import build_parser
+        from tune.tune_command import config_from_args
+
+        load_checkpoint(out, config_from_args(build_parser().parse_args(config_args)))
+    return present
+
+
+def wait_for(predicate, proc, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.01)
+
+
+@pytest.mark.parametrize(
+    "moment, signals",
+    [
+        ("imports", (signal.SIGINT,)),
+        pytest.param("search", (signal.SIGTERM,), marks=pytest.mark.slow),
+        pytest.param("search", (signal.SIGINT, signal.SIGINT), marks=pytest.mark.slow),
+        pytest.param("writing", (signal.SIGINT,), marks=pytest.mark.slow),
+        ("writing", (signal.SIGINT, signal.SIGINT)),
+    ],
+)
+def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent(
+    tmp_path, moment, signals
+):
+    out = tmp_path / "run"
+    budget = "40" if moment == "writing" else "20000"
+    args = [*TUNE, "--budget", budget, "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "tune", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    try:
+        if moment == "imports":
+            time.sleep(0.3)
+        elif moment == "search":
+            wait_for(lambda: (out / "checkpoint.npz").exists(), proc)
+        else:  # best_gains.json is the first output written, convergence.png comes later
+            wait_for(lambda: (out / "best_gains.json").exists(), proc)
+        for sig in signals:
+            proc.send_signal(sig)
+            time.sleep(0.05)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] in ("interrupted", "resume with the same options "
+                                               "and --resume"), stderr  # fmt: skip
+    present = outputs_complete_or_absent(out, args)
+    if moment == "imports":
+        assert present == []
+    elif moment == "search" and len(signals) == 1:
+        assert {"checkpoint.npz", "summary.json", "best_gains.json", "history.csv"} <= set(present)
+        assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+    elif moment == "writing" and len(signals) == 1:  # the search had ended: outputs written whole
+        assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+        assert "convergence.png" in present
