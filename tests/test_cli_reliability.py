@@ -391,3 +391,20 @@ def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent
     elif moment == "writing" and len(signals) == 1:  # the search had ended: outputs written whole
         assert json.loads((out / "summary.json").read_text())["status"] == "complete"
         assert "convergence.png" in present
+
+
+def test_the_readme_states_the_limits_the_command_line_enforces():
+    from tune import evaluate, gains_io, perf, settings
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    limits = " ".join(readme.split("**Limits**")[1].split("\n\n")[0].split())
+    for text in (
+        f"`--popsize` <= {settings.MAX_POPSIZE:,}",
+        f"`--budget` <= {settings.MAX_BUDGET:,} evaluations",
+        f"`--seeds` <= {bench_optimizers.MAX_SEEDS}",
+        f"`perf --repeats` <= {perf.MAX_REPEATS:,}",
+        f"at most {evaluate.MAX_STEPS:,} steps",
+        f"at most {gains_io.MAX_GAINS_FILE_BYTES // 10**6} MB",
+        f"about {evaluate.BYTES_PER_STEP} B per step",
+    ):
+        assert text in limits, text
