@@ -242,6 +242,34 @@ def test_resume_ends_exactly_like_an_uninterrupted_run(tmp_path, name):
         assert (tmp_path / "part" / name_).read_text() == (tmp_path / "whole" / name_).read_text()
 
 
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_resume_twice_from_the_data_only_checkpoint_ends_bit_identical(tmp_path, name):
+    """Interrupted at generation 2 and again at 5, resumed each time from checkpoint.npz (the
+    optimiser rebuilt by replaying its told log): the same history, best gains and front."""
+    cfg = config(optimizer=name, budget=80)
+    whole = run_search(cfg, tmp_path / "whole", progress=False)
+    out = tmp_path / "part"
+    for stop_at in (2, 5):
+        part = run_search(
+            cfg, out, resume=stop_at != 2, progress=False,
+            should_stop=lambda s, n=stop_at: s.generation == n,
+        )  # fmt: skip
+        assert part.status == "interrupted" and part.state.generation == stop_at
+        loaded = load_checkpoint(out, cfg)
+        np.testing.assert_array_equal(loaded.best_x, part.state.best_x)
+        assert (loaded.best_cost, loaded.evaluations) == (
+            part.state.best_cost,
+            part.state.evaluations,
+        )
+        np.testing.assert_array_equal(loaded.optimizer.ask(), part.state.optimizer.ask())
+    resumed = run_search(cfg, out, resume=True, progress=False)
+    assert resumed.status == "complete" and resumed.state.generation == 8
+    assert resumed.best_gains == whole.best_gains
+    assert history_without_time(resumed.state.history) == history_without_time(whole.state.history)
+    if name == "nsga2":
+        assert (out / "pareto.csv").read_text() == (tmp_path / "whole" / "pareto.csv").read_text()
+
+
 def test_outputs_of_a_run(tmp_path):
     out = tmp_path / "run"
     args = ["tune", "--controller", "pid", "--optimizer", "nsga2", "--budget", "60",
