@@ -90,6 +90,17 @@ def test_reproduce_out_that_cannot_be_written_is_one_line(tmp_path, capsys, bad_
     one_line_error(capsys, fragment)
 
 
+def test_evaluate_refuses_a_dt_that_does_not_divide_the_horizon_before_creating_folders(
+    tmp_path, capsys
+):
+    path = tmp_path / "new" / "t.csv"
+    assert main(
+        ["evaluate", "--controller", "pid", "--dt", "0.003", "--save-trajectory", str(path)]
+    )
+    one_line_error(capsys, "duration 20.0 s is not a whole number of steps of dt = 0.003 s")
+    assert not (tmp_path / "new").exists()
+
+
 def test_main_job_refuses_a_results_latest_that_is_a_file(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "results").mkdir()

@@ -16,6 +16,7 @@ import numpy as np
 
 import wmr_gym
 from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.simulation import horizon_steps
 
 from .args import positive_float, torque_limit_arg
 from .errors import CliError
@@ -51,7 +52,8 @@ def add_parser(sub) -> None:
 
 
 def check_steps(scenario: str, dt: float) -> None:
-    """CliError if the run of ``scenario`` at ``dt`` takes more than ``MAX_STEPS`` steps."""
+    """CliError if the run of ``scenario`` at ``dt`` takes more than ``MAX_STEPS`` steps, or its
+    duration is not a whole number of steps."""
     duration = wmr_gym.get_scenario(scenario).duration
     steps = duration / dt
     if not steps <= MAX_STEPS:
@@ -60,6 +62,10 @@ def check_steps(scenario: str, dt: float) -> None:
             f"--dt {dt:g} s gives {steps:.3g} steps over {scenario}'s {duration:g} s (memory "
             f"{need}); at most {MAX_STEPS} steps, so --dt >= {duration / MAX_STEPS:g} s"
         )
+    try:
+        horizon_steps(duration, dt)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:

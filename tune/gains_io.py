@@ -37,6 +37,8 @@ def _read_text(path: str | os.PathLike) -> str:
             data = f.read(MAX_GAINS_FILE_BYTES + 1)
     except OSError as exc:
         raise CliError(f"cannot read gains file {name}: {exc.strerror}") from None
+    except ValueError as exc:  # a NUL byte in the name, possible only in-process
+        raise CliError(f"cannot read gains file {name}: {exc}") from None
     if len(data) > MAX_GAINS_FILE_BYTES:
         raise CliError(f"gains file {name} is larger than {MAX_GAINS_FILE_BYTES} bytes")
     if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)) or (

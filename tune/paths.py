@@ -40,6 +40,8 @@ def probe_folder(option: str, folder: str | os.PathLike, *, shown: str | None = 
             os.unlink(probe)
     except OSError as exc:
         raise CliError(f"{option} {text!r}: cannot write there ({_reason(exc)})") from None
+    except ValueError as exc:  # a NUL byte, possible only in-process
+        raise CliError(f"{option} {text!r}: {exc}") from None
     return path
 
 
