@@ -1,6 +1,7 @@
 """``python -m tune``: SIGTERM is handled like SIGINT, and Ctrl-C at any moment, the imports
 included, ends with the one line ``interrupted`` and exit status 130, never a traceback."""
 
+import os
 import signal
 import sys
 
@@ -36,4 +37,14 @@ for _ in range(100):
 if interrupted:
     print("interrupted", file=sys.stderr)
     status = 130
+if status == 130:
+    # Leave without the interpreter's finalisation: a KeyboardInterrupt that passed through the
+    # interpreter's own run of code (numba's imports, say) makes it re-raise SIGINT at exit,
+    # which would turn status 130 into death by signal. The outputs are already on disk whole.
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(130)
 sys.exit(status)
