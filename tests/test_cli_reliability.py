@@ -13,8 +13,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import wmr_gym
 from tune import bench_optimizers, main_job, search, tune_command
 from tune.cli import main
 
@@ -419,3 +421,58 @@ def test_the_readme_states_the_limits_the_command_line_enforces():
         f"about {evaluate.BYTES_PER_STEP} B per step",
     ):
         assert text in limits, text
+
+
+# --- no non-finite number out (defence in depth of class 4) --------------------------------------
+
+
+def strict_json(text: str):
+    def refuse(constant):
+        raise AssertionError(f"non-finite {constant} in JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+class InfiniteEnergy:
+    """A trajectory whose run diverged beyond what floats hold (what class 4 guards against)."""
+
+    def __init__(self, traj):
+        self.data = traj.data
+        self.metrics = {**traj.metrics, "energy": float("inf"), "diverged": True}
+
+    def to_csv(self, path):
+        pytest.fail("a trajectory with a non-finite metric was written")
+
+
+def test_evaluate_reports_a_non_finite_metric_as_diverged_on_one_line(tmp_path, capsys):
+    real = wmr_gym.simulate
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(wmr_gym, "simulate", lambda *a, **k: InfiniteEnergy(real(*a, **k)))
+        path = tmp_path / "t.csv"
+        args = ["evaluate", "--controller", "pid", "--json", "--save-trajectory", str(path)]
+        assert main(args) == 2
+    one_line_error(capsys, "pid on paper-origin diverged beyond what the model represents "
+                   "(non-finite energy); nothing written")  # fmt: skip
+    assert not path.exists()
+
+
+def test_a_search_whose_runs_give_non_finite_metrics_writes_and_prints_valid_json(tmp_path, capsys):
+    real = wmr_gym.rollout_many
+
+    def infinite_energy_for_the_first(*args, **kwargs):
+        metrics = real(*args, **kwargs)
+        metrics["energy"][0, :] = np.inf
+        metrics["diverged"][0, :] = True
+        return metrics
+
+    out = tmp_path / "run"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(wmr_gym, "rollout_many", infinite_energy_for_the_first)
+        assert main([*TUNE, "--budget", "20", "--out", str(out), "--json"]) == 0
+        doc = strict_json(capsys.readouterr().out)
+        summary = strict_json((out / "summary.json").read_text())
+        assert doc["hand_tuned"]["metrics"]["scenarios"]["paper-origin"]["energy"] is None
+        assert summary["hand_tuned"] == doc["hand_tuned"]
+        assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
+    table = capsys.readouterr().out
+    assert "paper-origin (diverged)" in table and "inf" not in table and "nan" not in table

@@ -143,12 +143,12 @@ def non_dominated(points: np.ndarray) -> np.ndarray:
 
 def metrics_table(rows: Sequence[tuple[str, str, dict]]) -> str:
     """A plain-text table of ``(label, scenario, {metric: value})`` rows (TABLE_METRICS columns;
-    a diverged run is marked)."""
+    a diverged run is marked, a value None, not finite, shows as ``-``)."""
     header = ["gains", "scenario", *(h for _, h, _ in TABLE_METRICS)]
     body = []
     for label, scenario, m in rows:
         cells = [label, scenario + (" (diverged)" if m.get("diverged") else "")]
-        cells += [fmt.format(m[key]) for key, _, fmt in TABLE_METRICS]
+        cells += ["-" if m[key] is None else fmt.format(m[key]) for key, _, fmt in TABLE_METRICS]
         body.append(cells)
     return text_table(header, body, left=2)
 
