@@ -3,8 +3,10 @@ search, checkpointing every generation.
 
 The search itself is :mod:`tune.search`; this module turns the command line into a
 :class:`tune.settings.SearchConfig`. Every input is validated before the output folder is created,
-so bad input writes nothing. SIGINT ends the run with exit status 130 after writing the checkpoint
-and the best-so-far outputs; ``--resume`` continues from the checkpoint in ``--out``.
+so bad input writes nothing; the folder is then probed by writing (:mod:`tune.paths`) and locked
+for the run (:mod:`tune.lock`). SIGINT or SIGTERM ends the run with exit status 130 after writing
+the checkpoint and the best-so-far outputs; ``--resume`` continues from the checkpoint in
+``--out``, and a fresh run into a folder holding one needs ``--overwrite``.
 
 Outputs in ``--out``: see :mod:`tune.outputs`, plus ``checkpoint.npz`` (:mod:`tune.checkpoint`).
 """
