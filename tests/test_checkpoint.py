@@ -14,6 +14,8 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from tune.checkpoint import CHECKPOINT, CHECKPOINT_VERSION, _digest, load_checkpoint
 from tune.cli import build_parser, main
@@ -201,3 +203,62 @@ def test_a_checkpoint_that_cannot_be_read_is_refused(tmp_path, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "cannot read checkpoint" in err
+
+
+_GOOD: dict = {}
+
+
+def good_checkpoint(tmp_path_factory) -> bytes:
+    if "data" not in _GOOD:
+        out = tmp_path_factory.mktemp("fuzz-good")
+        assert main([*ARGS, "--budget", "20", "--out", str(out)]) == 0
+        _GOOD["data"] = (out / CHECKPOINT).read_bytes()
+    return _GOOD["data"]
+
+
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner),
+    max_leaves=6,
+)
+ARRAYS = st.sampled_from(
+    [np.zeros(0), np.zeros((3, 2)), np.array(["a", "b"]), np.array([np.nan]), np.ones((2, 5)),
+     np.array([True]), np.zeros((20, 5)) + 2.0, np.arange(20)]
+)  # fmt: skip
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@given(data=st.data())
+def test_any_checkpoint_resumes_or_is_refused_on_one_line(tmp_path_factory, capsys, data):
+    """Bytes flipped or cut, or any field or array replaced with its checksum made right again:
+    loading gives a state or a one-line CliError, never another exception."""
+    good = good_checkpoint(tmp_path_factory)
+    how = data.draw(st.sampled_from(["bytes", "meta", "array"]))
+    if how == "bytes":
+        raw = bytearray(good)
+        for _ in range(data.draw(st.integers(1, 4))):
+            raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+        blob = bytes(raw[: data.draw(st.integers(0, len(raw)))])
+    elif how == "meta":
+        meta = json.loads(entries(good)["meta"].tobytes())
+        key = data.draw(st.sampled_from(sorted(meta)))
+        blob = with_meta(good, **{key: data.draw(JSON_VALUES)})
+    else:
+        arrays = entries(good)
+        meta_bytes = arrays.pop("meta").tobytes()
+        arrays.pop("sha256")
+        arrays[data.draw(st.sampled_from(sorted(arrays)))] = data.draw(ARRAYS)
+        arrays["meta"] = np.frombuffer(meta_bytes, np.uint8)
+        digest = _digest(meta_bytes, {k: v for k, v in arrays.items() if k != "meta"})
+        arrays["sha256"] = np.frombuffer(digest.encode(), np.uint8)
+        blob = archive(arrays)
+    out = tmp_path_factory.mktemp("fuzz")
+    (out / CHECKPOINT).write_bytes(blob)
+    args = [*ARGS, "--budget", "20", "--out", str(out), "--resume"]
+    config = config_from_args(build_parser().parse_args(args))
+    try:
+        state = load_checkpoint(out, config)
+    except CliError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("--resume: ")
+    else:
+        assert state.generation == 2 and state.evaluations == 20

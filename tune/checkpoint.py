@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import zipfile
 from pathlib import Path
@@ -35,6 +36,7 @@ from wmr_gym.atomic import write_atomic_bytes
 
 from .errors import CliError
 from .objective import Evaluation
+from .report import HISTORY_COLUMNS
 from .settings import SearchConfig
 from .state import SearchState, new_state
 
@@ -195,6 +197,39 @@ def _field(meta: object) -> str:
     return repr(value)[:60]
 
 
+def _numbers(
+    arrays: dict[str, np.ndarray], name: str, shape: tuple[int, ...], *, finite: bool = False
+) -> np.ndarray:
+    """The array ``name``, which must hold real numbers (or booleans) of ``shape`` (and be finite
+    if ``finite``)."""
+    a = arrays[name]
+    if a.dtype.kind not in "biuf" or a.shape != shape:
+        raise ValueError(f"{name} of dtype {a.dtype} and shape {a.shape}, not numbers of {shape}")
+    if a.dtype.kind == "b":
+        return a
+    a = a.astype(float)
+    if finite and not np.isfinite(a).all():
+        raise ValueError(f"{name} holds non-finite numbers")
+    return a
+
+
+def _history(rows: object, generations: int) -> list[dict]:
+    """The history rows, checked: one per generation, each with the history's columns, numbers."""
+    if not isinstance(rows, list) or len(rows) != generations:
+        raise ValueError(f"a history of {generations} rows expected")
+    for row in rows:
+        if not isinstance(row, dict) or set(row) != set(HISTORY_COLUMNS):
+            raise ValueError(
+                f"a history row with the columns {', '.join(HISTORY_COLUMNS)} expected"
+            )
+        if not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in row.values()
+        ):
+            raise ValueError("a history row of finite numbers expected")
+    return rows
+
+
 def _rebuild(config: SearchConfig, meta: dict, arrays: dict[str, np.ndarray]) -> SearchState:
     """The state the checkpoint describes: a fresh state of ``config`` whose optimiser is replayed
     through the told log, with the counts, history, best and archive read back."""
@@ -205,40 +240,54 @@ def _rebuild(config: SearchConfig, meta: dict, arrays: dict[str, np.ndarray]) ->
         raise ValueError(f"optimizer {meta['optimizer']!r}, not {opt.name!r}")
     sizes = [int(n) for n in meta["told_sizes"]]
     told = []
+    if any(n < 1 for n in sizes):
+        raise ValueError("generation sizes must be >= 1")
     if sizes:
         bounds = np.cumsum([0, *sizes])
-        x, cost = arrays["told_x"], arrays["told_cost"]
-        objectives = arrays.get("told_objectives")
-        if x.shape != (bounds[-1], objective.n_free) or cost.shape != (bounds[-1],):
-            raise ValueError(f"told arrays of shapes {x.shape} and {cost.shape}")
+        n = int(bounds[-1])
+        x = _numbers(arrays, "told_x", (n, objective.n_free), finite=True)
+        cost = _numbers(arrays, "told_cost", (n,), finite=True)
+        objectives = (
+            _numbers(arrays, "told_objectives", (n, 2), finite=True)
+            if opt.n_objectives > 1
+            else None
+        )
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            told.append(
-                (
-                    x[a:b].astype(float),
-                    cost[a:b].astype(float),
-                    None if objectives is None else objectives[a:b].astype(float),
-                )
-            )
+            told.append((x[a:b], cost[a:b], None if objectives is None else objectives[a:b]))
     opt.replay(told)
     if opt.result.evaluations != meta["evaluations"]:
         raise ValueError(
             f"{opt.result.evaluations} evaluations replayed, {meta['evaluations']} saved"
         )
     state.generation = int(meta["generation"])
-    if state.generation != len(sizes) or not isinstance(meta["history"], list):
+    if state.generation != len(sizes):
         raise ValueError(f"{state.generation} generations, {len(sizes)} told")
-    state.history = meta["history"]
+    state.history = _history(meta["history"], state.generation)
     state.elapsed_s = float(meta["elapsed_s"])
+    if not (math.isfinite(state.elapsed_s) and state.elapsed_s >= 0):
+        raise ValueError(f"elapsed time {state.elapsed_s!r}")
+    n_gains, n_scenarios = len(objective.cls.names()), len(config.scenarios)
     if sizes:
+        names = meta["best_metrics"]
+        if not (isinstance(names, list) and names and all(isinstance(m, str) for m in names)):
+            raise ValueError("best metric names expected")
         state.best = Evaluation(
-            gains=arrays["best_gains"].astype(float),
-            cost=arrays["best_cost"].astype(float),
-            scenario_cost=arrays["best_scenario_cost"].astype(float),
-            metrics={m: arrays[f"best_metric_{i}"] for i, m in enumerate(meta["best_metrics"])},
-            objectives=arrays["best_objectives"].astype(float),
+            gains=_numbers(arrays, "best_gains", (1, n_gains)),
+            cost=_numbers(arrays, "best_cost", (1,)),
+            scenario_cost=_numbers(arrays, "best_scenario_cost", (1, n_scenarios)),
+            metrics={
+                m: _numbers(arrays, f"best_metric_{i}", (1, n_scenarios))
+                for i, m in enumerate(names)
+            },
+            objectives=_numbers(arrays, "best_objectives", (1, 2)),
         )
         if float(state.best.cost[0]) != opt.result.best_cost:
             raise ValueError("the best evaluation saved is not the best candidate replayed")
     if state.archive is not None:
-        state.archive = {k: arrays[f"archive_{k}"].astype(float) for k in state.archive}
+        n = opt.result.evaluations
+        widths = {"x": (n, objective.n_free), "gains": (n, n_gains), "objectives": (n, 2)}
+        state.archive = {
+            k: _numbers(arrays, f"archive_{k}", widths.get(k, (n,))).astype(float)
+            for k in state.archive
+        }
     return state
