@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -476,3 +477,39 @@ def test_a_search_whose_runs_give_non_finite_metrics_writes_and_prints_valid_jso
         assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
     table = capsys.readouterr().out
     assert "paper-origin (diverged)" in table and "inf" not in table and "nan" not in table
+
+
+def sigint_while_writing(monkeypatch):
+    """SIGINT delivered to this process as a search starts writing its outputs."""
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers need the main thread")
+    real = search.write_outputs
+
+    def write_after_sigint(*args, **kwargs):
+        signal.raise_signal(signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(search, "write_outputs", write_after_sigint)
+
+
+def test_sigint_while_outputs_are_written_lets_them_finish_then_exits_130(
+    tmp_path, capsys, monkeypatch
+):
+    sigint_while_writing(monkeypatch)
+    out = tmp_path / "run"
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 130
+    assert capsys.readouterr().err == "interrupted\n"
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+    assert (out / "convergence.png").read_bytes().endswith(b"IEND\xaeB`\x82")
+
+
+def test_sigint_while_the_main_job_writes_a_search_stops_the_main_job(
+    tmp_path, capsys, monkeypatch
+):
+    sigint_while_writing(monkeypatch)
+    monkeypatch.setattr(main_job, "MAIN_BUDGET", 20)
+    monkeypatch.setattr(main_job, "ORIGIN_BUDGET", 10)
+    assert main_job.run_main_job(out=tmp_path, progress=False) == 130
+    assert capsys.readouterr().err == "interrupted\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["backstepping"]
+    assert not (tmp_path / "table.md").exists()

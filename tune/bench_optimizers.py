@@ -184,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     text = markdown(results, settings)
     write_atomic_bytes(out, text.encode())
     if args.json:
-        print(json.dumps({"settings": settings, "results": results}))
+        print(json.dumps({"settings": settings, "results": results}, allow_nan=False))
     else:
         print(text, end="")
         print(f"written to {os.fspath(out)}")

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     result = measure_kernel(args.repeats)
     result["envs"] = measure_envs(args.repeats)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(result, allow_nan=False))
         return 0
     print("rollout throughput (paper-origin, backstepping, dt = 1 ms, 20 s):")
     for batch, rate in result["rollout_robot_steps_per_s"].items():
