@@ -12,6 +12,8 @@ import wmr_gym
 
 from .perf_envs import format_envs, measure_envs
 
+MAX_REPEATS = 1000  # timed repeats of each measurement
+
 
 def _best_time(fn, repeats: int) -> float:
     best = float("inf")
@@ -50,14 +52,14 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.repeats < 1:
+    if not 1 <= args.repeats <= MAX_REPEATS:
         from .errors import CliError
 
-        raise CliError(f"--repeats must be >= 1, got {args.repeats}")
+        raise CliError(f"--repeats must be in 1..{MAX_REPEATS}, got {args.repeats}")
     result = measure_kernel(args.repeats)
     result["envs"] = measure_envs(args.repeats)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(result, allow_nan=False))
         return 0
     print("rollout throughput (paper-origin, backstepping, dt = 1 ms, 20 s):")
     for batch, rate in result["rollout_robot_steps_per_s"].items():

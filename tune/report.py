@@ -34,8 +34,10 @@ TABLE_METRICS = (
 
 
 def write_json(path: str | os.PathLike, doc: dict) -> None:
-    """Write a JSON document atomically, indented."""
-    write_atomic_text(path, lambda f: f.write(json.dumps(doc, indent=2) + "\n"))
+    """Write a JSON document atomically, indented; ValueError (before anything is written) if it
+    holds a non-finite number, which JSON cannot."""
+    text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    write_atomic_text(path, lambda f: f.write(text))
 
 
 def write_csv(path: str | os.PathLike, header: Sequence[str], rows: Sequence[Sequence]) -> None:
@@ -150,12 +152,12 @@ def non_dominated(points: np.ndarray) -> np.ndarray:
 
 def metrics_table(rows: Sequence[tuple[str, str, dict]]) -> str:
     """A plain-text table of ``(label, scenario, {metric: value})`` rows (TABLE_METRICS columns;
-    a diverged run is marked)."""
+    a diverged run is marked, a value None, not finite, shows as ``-``)."""
     header = ["gains", "scenario", *(h for _, h, _ in TABLE_METRICS)]
     body = []
     for label, scenario, m in rows:
         cells = [label, scenario + (" (diverged)" if m.get("diverged") else "")]
-        cells += [fmt.format(m[key]) for key, _, fmt in TABLE_METRICS]
+        cells += ["-" if m[key] is None else fmt.format(m[key]) for key, _, fmt in TABLE_METRICS]
         body.append(cells)
     return text_table(header, body, left=2)
 

@@ -30,10 +30,11 @@ from wmr_gym.controllers import gains_class
 from wmr_gym.scenario_sets import SETS
 
 from . import report
-from .errors import CliError
+from .cli import INTERRUPTED_STATUS
 from .optimizers import default_popsize
+from .paths import probe_folder
 from .robust import held_out_scores, nominal_config
-from .search import INTERRUPTED_STATUS, run_search
+from .search import run_search
 from .settings import PAPER_TORQUE_LIMIT, SearchConfig
 
 CONTROLLERS = ("backstepping", "pid")
@@ -272,10 +273,7 @@ def _markdown(results: dict, sweeps: dict, sizes: dict, wall: float, quick: bool
 def run(args: argparse.Namespace) -> int:
     sizes = QUICK if args.quick else FULL
     out = Path(args.out)
-    try:
-        (out / "figures").mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"--out {str(out)!r}: {exc.strerror or exc}") from None
+    probe_folder("--out", out / "figures", shown=str(out))
     t0 = time.perf_counter()
     results, sweeps = {}, {}
     for controller in CONTROLLERS:

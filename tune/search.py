@@ -4,15 +4,17 @@ checkpoint (:mod:`tune.checkpoint`), until the budget is spent.
 
 Budget accounting: one evaluation is one candidate (over all scenarios); a run has
 ``budget // popsize`` generations, fewer only if the optimiser's ``stop()`` says it is done first.
-SIGINT finishes the current generation, writes the checkpoint and the best-so-far outputs
-(:mod:`tune.outputs`) and ends the search with status ``"interrupted"``; resuming continues from
+SIGINT (and SIGTERM, which the command line maps onto it) finishes the current generation, writes
+the checkpoint and the best-so-far outputs (:mod:`tune.outputs`) and ends the search with status
+``"interrupted"``; one that arrives after the last generation lets the outputs be written and
+then raises KeyboardInterrupt; a second one raises KeyboardInterrupt at once, leaving every file
+complete (they are written atomically) and the last generation's checkpoint; resuming continues from
 the checkpoint to the same budget and ends with exactly the result of an uninterrupted run with
 the same seed (the history's wall-time column aside).
 """
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -26,12 +28,12 @@ import numpy as np
 from wmr_gym.controllers import gains_class
 
 from .checkpoint import load_checkpoint, save_checkpoint
+from .cli import raise_interrupt
+from .lock import folder_lock
 from .objective import Objective
 from .outputs import summary_document, write_outputs
 from .settings import SearchConfig
 from .state import SearchResult, SearchState, new_state
-
-INTERRUPTED_STATUS = 130  # 128 + SIGINT, the shell's convention
 
 
 def step(state: SearchState, objective: Objective) -> None:
@@ -73,7 +75,7 @@ class _StopOnSigint:
 
     def _handle(self, signum, frame) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            raise_interrupt(signum, frame)
         self.requested = True
 
     def __enter__(self) -> _StopOnSigint:
@@ -101,18 +103,33 @@ def run_search(
 
     Args:
         config: the settings.
-        out: output folder (created if missing), or None to write nothing.
+        out: output folder (created if missing, and locked while the search runs:
+            :func:`tune.lock.folder_lock`), or None to write nothing.
         resume: continue from ``out``'s checkpoint (or from ``state`` if given).
         progress: show a tqdm progress bar on stderr.
         should_stop: called after every generation's checkpoint; True stops the search as SIGINT
             does (status ``"interrupted"``).
-        state: a state already loaded with :func:`tune.checkpoint.load_checkpoint`.
+        state: a state already loaded with :func:`tune.checkpoint.load_checkpoint` (otherwise a
+            resumed search loads it once it holds the folder's lock).
     """
+    if out is None:
+        return _run(config, None, resume, progress, should_stop, state)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    with folder_lock(out):
+        return _run(config, out, resume, progress, should_stop, state)
+
+
+def _run(
+    config: SearchConfig,
+    out: str | os.PathLike | None,
+    resume: bool,
+    progress: bool,
+    should_stop: Callable[[SearchState], bool] | None,
+    state: SearchState | None,
+) -> SearchResult:
     objective = config.objective()
     if state is None:
         state = load_checkpoint(out, config) if resume else new_state(config, objective)
-    if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
     paper = gains_class(config.controller).paper()
     with _StopOnSigint() as sigint:
         t0 = time.perf_counter()
@@ -135,12 +152,16 @@ def run_search(
             "warmup_s": warmup_s,
             "search_s": search_s,
             "evaluations_this_run": run_evals,
-            "evaluations_per_s": run_evals / search_s if search_s > 0 else math.nan,
+            "evaluations_per_s": run_evals / search_s if search_s > 0 else None,
         }
         summary = summary_document(config, state, status, best, paper, hand)
         result = SearchResult(config, state, status, best, hand, summary, timing)
         if out is not None:
             write_outputs(Path(out), result, objective)
+        if sigint.requested and status == "complete":
+            # SIGINT while the last generation or the outputs were being written: the outputs
+            # are complete, and the command stops here (exit status 130) as asked.
+            raise KeyboardInterrupt
     return result
 
 

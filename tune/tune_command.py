@@ -3,10 +3,12 @@ search, checkpointing every generation.
 
 The search itself is :mod:`tune.search`; this module turns the command line into a
 :class:`tune.settings.SearchConfig`. Every input is validated before the output folder is created,
-so bad input writes nothing. SIGINT ends the run with exit status 130 after writing the checkpoint
-and the best-so-far outputs; ``--resume`` continues from the checkpoint in ``--out``.
+so bad input writes nothing; the folder is then probed by writing (:mod:`tune.paths`) and locked
+for the run (:mod:`tune.lock`). SIGINT or SIGTERM ends the run with exit status 130 after writing
+the checkpoint and the best-so-far outputs; ``--resume`` continues from the checkpoint in
+``--out``, and a fresh run into a folder holding one needs ``--overwrite``.
 
-Outputs in ``--out``: see :mod:`tune.outputs`, plus ``checkpoint.pkl`` (:mod:`tune.checkpoint`).
+Outputs in ``--out``: see :mod:`tune.outputs`, plus ``checkpoint.npz`` (:mod:`tune.checkpoint`).
 """
 
 from __future__ import annotations
@@ -24,15 +26,24 @@ from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
 from wmr_gym.scenario_sets import SETS
 
 from .args import add_torque_limit_option
-from .checkpoint import load_checkpoint
+from .checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
+from .cli import INTERRUPTED_STATUS
 from .errors import CliError
 from .gains_io import resolve_gains_arg
 from .optimizers import OPTIMIZERS, default_popsize, min_popsize
 from .outputs import print_result
+from .paths import probe_folder
 from .report import write_json
 from .robust import DEFAULT_HELD_OUT, format_held_out, held_out_scores, nominal_config
-from .search import INTERRUPTED_STATUS, run_search
-from .settings import DEFAULT_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
+from .search import run_search
+from .settings import (
+    DEFAULT_BUDGET,
+    MAX_BUDGET,
+    MAX_POPSIZE,
+    PAPER_SCENARIOS,
+    PAPER_TORQUE_LIMIT,
+    SearchConfig,
+)
 
 
 def add_parser(sub) -> None:
@@ -109,6 +120,11 @@ def add_parser(sub) -> None:
         "--out", default=None, help="output folder (default results/tune/CONTROLLER-OPTIMIZER)"
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in an --out that holds a checkpoint, discarding it",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object (summary and timing)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -162,6 +178,10 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
         raise CliError(
             f"--popsize must be >= {min_popsize(args.optimizer)} for {args.optimizer}, got {popsize}"
         )
+    if popsize > MAX_POPSIZE:
+        raise CliError(f"--popsize must be <= {MAX_POPSIZE}, got {popsize}")
+    if args.budget > MAX_BUDGET:
+        raise CliError(f"--budget must be <= {MAX_BUDGET} evaluations, got {args.budget}")
     if args.budget < popsize:
         raise CliError(
             f"--budget {args.budget} is below one generation ({popsize} evaluations); "
@@ -191,28 +211,38 @@ def default_out(config: SearchConfig) -> Path:
     return Path("results") / "tune" / f"{config.controller}-{config.optimizer}"
 
 
-def check_out_dir(out: Path) -> None:
-    """CliError if ``out`` exists and is not a folder, or cannot be created."""
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {os.fspath(out)!r} exists and is not a folder")
-    parent = next((p for p in [out, *out.parents] if p.exists()), Path("."))
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise CliError(f"--out {os.fspath(out)!r}: {os.fspath(parent)!r} is not writable")
-
-
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
-    out = Path(args.out) if args.out else default_out(config)
-    check_out_dir(out)
+    out = Path(args.out) if args.out is not None else default_out(config)
+    if args.out == "":
+        raise CliError("--out must not be empty")
+    if args.resume and args.overwrite:
+        raise CliError("--resume and --overwrite exclude each other")
+    folders = [out]
     nominal_gains = None
-    if args.nominal_gains is not None:
-        nominal_gains = resolve_gains_arg(args.nominal_gains, config.controller).to_dict()
-    state = load_checkpoint(out, config) if args.resume else None
-    result = run_search(config, out, resume=args.resume, progress=not args.no_progress, state=state)
+    if config.scenario_set is not None:
+        if args.nominal_gains is not None:
+            nominal_gains = resolve_gains_arg(args.nominal_gains, config.controller).to_dict()
+        else:
+            folders.append(out / "nominal")
+    for folder in folders:
+        if not (args.resume or args.overwrite) and any(
+            (folder / name).exists() for name in (CHECKPOINT, LEGACY_CHECKPOINT)
+        ):
+            raise CliError(
+                f"--out {os.fspath(folder)!r} holds the checkpoint of an earlier search; continue "
+                "it with --resume or discard it with --overwrite"
+            )
+    if args.resume:
+        load_checkpoint(out, config)  # refused now, before anything is written
+    probe_folder("--out", out)
+    result = run_search(config, out, resume=args.resume, progress=not args.no_progress)
     if config.scenario_set is not None and result.status == "complete":
         if nominal_gains is None:
+            nominal_dir = out / "nominal"
+            resume = args.resume and (nominal_dir / CHECKPOINT).exists()
             nominal = run_search(
-                nominal_config(config), out / "nominal", progress=not args.no_progress
+                nominal_config(config), nominal_dir, resume=resume, progress=not args.no_progress
             )
             if nominal.status != "complete":
                 return INTERRUPTED_STATUS
@@ -228,7 +258,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(format_held_out(scores, config.scenario_set))
     if args.json:
-        print(json.dumps({**result.summary, "out": os.fspath(out), "timing": result.timing}))
+        doc = {**result.summary, "out": os.fspath(out), "timing": result.timing}
+        print(json.dumps(doc, allow_nan=False))
     else:
         print_result(result, out)
     return INTERRUPTED_STATUS if result.status == "interrupted" else 0

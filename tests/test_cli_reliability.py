@@ -1,0 +1,515 @@
+"""The command line's contract under hostile or careless use (issue 13): bad output paths, work
+beyond the caps, negative-looking numbers, an interrupted benchmark, Ctrl-C and SIGTERM. Bad
+input exits with status 2 and one line on stderr and writes nothing; an interrupt exits with
+status 130 and the one line ``interrupted``, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wmr_gym
+from tune import bench_optimizers, main_job, search, tune_command
+from tune.cli import main
+
+
+def one_line_error(capsys, fragment: str) -> str:
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("\n") == 1 and captured.err.startswith("error: "), captured.err
+    assert fragment in captured.err, captured.err
+    return captured.err
+
+
+@pytest.fixture
+def bad_places(tmp_path):
+    """Output places no run can write to, even as root: under /proc, under a regular file, a
+    dangling symlink, a regular file where a folder is wanted."""
+    regular = tmp_path / "regular"
+    regular.write_text("x")
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "missing" / "folder")
+    return {
+        "proc": ("/proc/x", "cannot write there (No such file or directory"),
+        "under a file": (str(regular / "sub"), "cannot write there (Not a directory"),
+        "dangling symlink": (str(dangling), "cannot write there (File exists"),
+        "a file": (str(regular), "exists and is not a folder"),
+    }
+
+
+PLACES = ["proc", "under a file", "dangling symlink", "a file"]
+
+
+def snapshot(folder) -> dict:
+    return {p: p.lstat().st_mtime_ns for p in folder.rglob("*")} if folder.exists() else {}
+
+
+@pytest.mark.parametrize("place", PLACES)
+def test_tune_out_that_cannot_be_written_is_one_line_before_any_work(
+    tmp_path, capsys, bad_places, place, monkeypatch
+):
+    out, fragment = bad_places[place]
+    monkeypatch.setattr(tune_command, "run_search", lambda *a, **k: pytest.fail("work started"))
+    before = snapshot(tmp_path)
+    args = ["tune", "--controller", "pid", "--budget", "20", "--no-progress", "--out", out]
+    assert main(args) == 2
+    assert f"--out {out!r}" in one_line_error(capsys, fragment)
+    assert snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("place", PLACES)
+def test_bench_out_that_cannot_be_written_is_one_line_before_any_work(
+    tmp_path, capsys, bad_places, place, monkeypatch
+):
+    folder, fragment = bad_places[place]
+    monkeypatch.setattr(bench_optimizers, "compare", lambda *a, **k: pytest.fail("work started"))
+    assert main(["bench-optimizers", "--seeds", "1", "--out", f"{folder}/b.md"]) == 2
+    one_line_error(capsys, fragment)
+
+
+@pytest.mark.parametrize("place", PLACES)
+def test_evaluate_trajectory_that_cannot_be_written_is_one_line(
+    tmp_path, capsys, bad_places, place
+):
+    folder, fragment = bad_places[place]
+    path = f"{folder}/t.csv"
+    assert main(["evaluate", "--controller", "pid", "--save-trajectory", path]) == 2
+    assert f"--save-trajectory {path!r}" in one_line_error(capsys, fragment)
+
+
+@pytest.mark.parametrize("place", PLACES)
+def test_reproduce_out_that_cannot_be_written_is_one_line(tmp_path, capsys, bad_places, place):
+    out, fragment = bad_places[place]
+    assert main(["reproduce", "--out", out]) == 2
+    one_line_error(capsys, fragment)
+
+
+def test_evaluate_refuses_a_dt_that_does_not_divide_the_horizon_before_creating_folders(
+    tmp_path, capsys
+):
+    path = tmp_path / "new" / "t.csv"
+    assert main(
+        ["evaluate", "--controller", "pid", "--dt", "0.003", "--save-trajectory", str(path)]
+    )
+    one_line_error(capsys, "duration 20.0 s is not a whole number of steps of dt = 0.003 s")
+    assert not (tmp_path / "new").exists()
+
+
+def test_main_job_refuses_a_results_latest_that_is_a_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "latest").write_text("not a folder")
+    monkeypatch.setattr(main_job, "run_search", lambda *a, **k: pytest.fail("work started"))
+    assert main([]) == 2
+    one_line_error(capsys, "'results/latest' exists and is not a folder")
+    assert (tmp_path / "results" / "latest").read_text() == "not a folder"
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["tune", "--controller", "pid", "--out", ""], "--out must not be empty"),
+        (["bench-optimizers", "--out", ""], "--out must not be empty"),
+        (["reproduce", "--out", ""], "--out must not be empty"),
+        (["evaluate", "--controller", "pid", "--save-trajectory", ""],
+         "--save-trajectory must not be empty"),
+        (["bench-optimizers", "--out", "."], "--out '.' is a folder; give a file name"),
+    ],
+)  # fmt: skip
+def test_empty_output_paths_are_errors(tmp_path, capsys, monkeypatch, args, fragment):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    one_line_error(capsys, fragment)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["tune", "--controller", "pid", "--popsize", "100000000"],
+         "--popsize must be <= 10000, got 100000000"),
+        (["tune", "--controller", "pid", "--budget", "100001"],
+         "--budget must be <= 100000 evaluations, got 100001"),
+        (["bench-optimizers", "--budget", "1000000"],
+         "--budget must be <= 100000 evaluations, got 1000000"),
+        (["bench-optimizers", "--seeds", "101"], "--seeds must be in 1..100, got 101"),
+        (["tune", "--controller", "pid", "--seed", "-1"], "--seed must be >= 0, got -1"),
+        (["tune", "--controller", "pid", "--torque-limit", "-1e-3"],
+         "--torque-limit must be finite and > 0, got '-1e-3'"),
+        (["evaluate", "--controller", "pid", "--dt", "-1E+2"],
+         "--dt must be finite and > 0, got '-1E+2'"),
+    ],
+)  # fmt: skip
+def test_work_caps_and_negative_numbers_are_one_line_errors(
+    tmp_path, capsys, monkeypatch, args, message
+):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    assert one_line_error(capsys, message)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupted_benchmark_stops_and_writes_no_table(tmp_path, capsys, monkeypatch):
+    """A run cut short by SIGINT is not a result at the budget: the whole benchmark stops."""
+    calls = []
+    real = search.run_search
+
+    def interrupted_second_run(config, out, **kw):
+        calls.append(config.seed)
+        if len(calls) == 2:
+            kw["should_stop"] = lambda state: True  # what the first SIGINT does
+        return real(config, out, **kw)
+
+    monkeypatch.setattr(bench_optimizers, "run_search", interrupted_second_run)
+    out = tmp_path / "b.md"
+    args = ["bench-optimizers", "--controller", "pid", "--optimizers", "random", "--seeds", "3",
+            "--budget", "40", "--scenario", "paper-origin", "--out", str(out)]  # fmt: skip
+    assert main(args) == 130
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.endswith("interrupted\n")
+    assert calls == [0, 1] and not out.exists()
+
+
+def test_keyboard_interrupt_anywhere_in_a_command_is_exit_130_and_one_line(capsys, monkeypatch):
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("wmr_gym.simulate", interrupt)
+    assert main(["evaluate", "--controller", "pid"]) == 130
+    assert capsys.readouterr().err == "interrupted\n"
+
+
+def test_an_os_error_while_writing_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(tmp_path / "t.csv"))
+
+    monkeypatch.setattr("wmr_gym.simulation.Trajectory.to_csv", full_disk)
+    assert main(["evaluate", "--controller", "pid", "--save-trajectory", str(tmp_path / "t.csv")])
+    err = one_line_error(capsys, "No space left on device")
+    assert err == f"error: {str(tmp_path / 't.csv')!r}: No space left on device\n"
+
+
+def run_interrupted(args, delay, signals=(signal.SIGINT,), cwd=None):
+    """Start ``python -m tune ARGS``, send ``signals`` after ``delay`` s (0.3 s apart)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tune", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=cwd,
+        env=env,
+    )
+    try:
+        time.sleep(delay)
+        for sig in signals:
+            proc.send_signal(sig)
+            time.sleep(0.3)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, stdout, stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("delay", [0.3, pytest.param(0.8, marks=pytest.mark.slow)])
+def test_a_signal_during_imports_or_compilation_is_exit_130_without_traceback(tmp_path, sig, delay):
+    status, stdout, stderr = run_interrupted(
+        ["evaluate", "--controller", "pid", "--save-trajectory", "t.csv"], delay, (sig,), tmp_path
+    )
+    assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
+    if status == 0:  # finished before the signal arrived
+        assert (tmp_path / "t.csv").exists()
+    else:
+        assert status == 130 and stderr.strip().splitlines()[-1] == "interrupted", (status, stderr)
+        assert not (tmp_path / "t.csv").exists()
+
+
+# --- one output folder, one run (class 5) --------------------------------------------------------
+
+TUNE = ["tune", "--controller", "backstepping", "--scenario", "paper-origin", "--no-progress"]
+
+
+@pytest.fixture
+def live_pid():
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    yield proc.pid
+    proc.kill()
+    proc.wait()
+
+
+def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, live_pid, monkeypatch):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "tune.lock").write_text(f"{live_pid}\n")
+    monkeypatch.setattr(search, "_run", lambda *a, **k: pytest.fail("work started"))
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 2
+    one_line_error(capsys, f"--out {str(out)!r} is in use by another run (pid {live_pid})")
+    assert (out / "tune.lock").read_text() == f"{live_pid}\n"
+
+
+def test_a_stale_lock_is_taken_over_and_the_lock_is_removed_at_the_end(tmp_path, capsys):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "tune.lock").write_text(dead.stdout)
+    seen = []
+    real = search._generations
+
+    def spy(config, objective, state, folder, **kw):
+        seen.append((Path(folder) / "tune.lock").read_text())
+        return real(config, objective, state, folder, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(search, "_generations", spy)
+        assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 0
+    assert seen == [f"{os.getpid()}\n"]
+    assert not (out / "tune.lock").exists()
+
+
+def test_two_concurrent_runs_into_one_folder_the_second_exits_2(tmp_path):
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    args = [sys.executable, "-m", "tune", *TUNE, "--budget", "20000", "--out", str(out)]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=env)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "checkpoint.npz").exists():
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        second = subprocess.run([*args, "--resume"], capture_output=True, text=True, env=env)
+        assert second.returncode == 2 and second.stdout == ""
+        assert second.stderr.count("\n") == 1
+        assert f"is in use by another run (pid {first.pid})" in second.stderr
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=60)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == 130 and not (out / "tune.lock").exists()
+
+
+def test_a_fresh_run_into_a_folder_with_a_checkpoint_needs_resume_or_overwrite(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 0
+    capsys.readouterr()
+    before = (out / "checkpoint.npz").read_bytes()
+    assert main([*TUNE, "--budget", "40", "--out", str(out)]) == 2
+    one_line_error(capsys, "holds the checkpoint of an earlier search; continue it with --resume "
+                   "or discard it with --overwrite")  # fmt: skip
+    assert (out / "checkpoint.npz").read_bytes() == before
+    assert main([*TUNE, "--budget", "40", "--out", str(out), "--resume", "--overwrite"]) == 2
+    one_line_error(capsys, "--resume and --overwrite exclude each other")
+    assert main([*TUNE, "--budget", "40", "--out", str(out), "--overwrite"]) == 0
+    assert json.loads((out / "summary.json").read_text())["evaluations"] == 40
+
+
+def test_a_run_into_an_nsga2_folder_removes_the_stale_front(tmp_path, capsys):
+    out = tmp_path / "run"
+    nsga2 = [*TUNE, "--optimizer", "nsga2", "--popsize", "8", "--budget", "16", "--out", str(out)]
+    assert main(nsga2) == 0
+    assert (out / "pareto.csv").exists() and (out / "pareto.png").exists()
+    assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
+    assert not (out / "pareto.csv").exists() and not (out / "pareto.png").exists()
+
+
+# --- Ctrl-C at several moments of a search (class 3) ---------------------------------------------
+
+
+def outputs_complete_or_absent(out: Path, config_args: list[str]) -> list[str]:
+    """Every output in ``out`` is whole (JSON parses, CSV rows have the header's width, PNGs end
+    with IEND, the checkpoint resumes); returns the names present."""
+    present = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    assert not [n for n in present if n.startswith(".tmp-") or n == "tune.lock"], present
+    for name in present:
+        path = out / name
+        if name.endswith(".json"):
+            json.loads(path.read_text())
+        elif name.endswith(".csv"):
+            rows = [line.split(",") for line in path.read_text().splitlines()]
+            assert rows and all(len(r) == len(rows[0]) for r in rows)
+        elif name.endswith(".png"):
+            data = path.read_bytes()
+            assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
+    if "checkpoint.npz" in present:
+        from tune.checkpoint import load_checkpoint
+        from tune.cli import build_parser
+        from tune.tune_command import config_from_args
+
+        load_checkpoint(out, config_from_args(build_parser().parse_args(config_args)))
+    return present
+
+
+def wait_for(predicate, proc, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.01)
+
+
+@pytest.mark.parametrize(
+    "moment, signals",
+    [
+        ("imports", (signal.SIGINT,)),
+        pytest.param("search", (signal.SIGTERM,), marks=pytest.mark.slow),
+        pytest.param("search", (signal.SIGINT, signal.SIGINT), marks=pytest.mark.slow),
+        pytest.param("writing", (signal.SIGINT,), marks=pytest.mark.slow),
+        ("writing", (signal.SIGINT, signal.SIGINT)),
+    ],
+)
+def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent(
+    tmp_path, moment, signals
+):
+    out = tmp_path / "run"
+    budget = "40" if moment == "writing" else "20000"
+    args = [*TUNE, "--budget", budget, "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "tune", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    try:
+        if moment == "imports":
+            time.sleep(0.3)
+        elif moment == "search":
+            wait_for(lambda: (out / "checkpoint.npz").exists(), proc)
+        else:  # best_gains.json is the first output written, convergence.png comes later
+            wait_for(lambda: (out / "best_gains.json").exists(), proc)
+        for sig in signals:
+            proc.send_signal(sig)
+            time.sleep(0.05)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] in ("interrupted", "resume with the same options "
+                                               "and --resume"), stderr  # fmt: skip
+    present = outputs_complete_or_absent(out, args)
+    if moment == "imports":
+        assert present == []
+    elif moment == "search" and len(signals) == 1:
+        assert {"checkpoint.npz", "summary.json", "best_gains.json", "history.csv"} <= set(present)
+        assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+    elif moment == "writing" and len(signals) == 1:  # the search had ended: outputs written whole
+        assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+        assert "convergence.png" in present
+
+
+def test_the_readme_states_the_limits_the_command_line_enforces():
+    from tune import evaluate, gains_io, perf, settings
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    limits = " ".join(readme.split("**Limits**")[1].split("\n\n")[0].split())
+    for text in (
+        f"`--popsize` <= {settings.MAX_POPSIZE:,}",
+        f"`--budget` <= {settings.MAX_BUDGET:,} evaluations",
+        f"`--seeds` <= {bench_optimizers.MAX_SEEDS}",
+        f"`perf --repeats` <= {perf.MAX_REPEATS:,}",
+        f"at most {evaluate.MAX_STEPS:,} steps",
+        f"at most {gains_io.MAX_GAINS_FILE_BYTES // 10**6} MB",
+        f"about {evaluate.BYTES_PER_STEP} B per step",
+    ):
+        assert text in limits, text
+
+
+# --- no non-finite number out (defence in depth of class 4) --------------------------------------
+
+
+def strict_json(text: str):
+    def refuse(constant):
+        raise AssertionError(f"non-finite {constant} in JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+class InfiniteEnergy:
+    """A trajectory whose run diverged beyond what floats hold (what class 4 guards against)."""
+
+    def __init__(self, traj):
+        self.data = traj.data
+        self.metrics = {**traj.metrics, "energy": float("inf"), "diverged": True}
+
+    def to_csv(self, path):
+        pytest.fail("a trajectory with a non-finite metric was written")
+
+
+def test_evaluate_reports_a_non_finite_metric_as_diverged_on_one_line(tmp_path, capsys):
+    real = wmr_gym.simulate
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(wmr_gym, "simulate", lambda *a, **k: InfiniteEnergy(real(*a, **k)))
+        path = tmp_path / "t.csv"
+        args = ["evaluate", "--controller", "pid", "--json", "--save-trajectory", str(path)]
+        assert main(args) == 2
+    one_line_error(capsys, "pid on paper-origin diverged beyond what the model represents "
+                   "(non-finite energy); nothing written")  # fmt: skip
+    assert not path.exists()
+
+
+def test_a_search_whose_runs_give_non_finite_metrics_writes_and_prints_valid_json(tmp_path, capsys):
+    real = wmr_gym.rollout_many
+
+    def infinite_energy_for_the_first(*args, **kwargs):
+        metrics = real(*args, **kwargs)
+        metrics["energy"][0, :] = np.inf
+        metrics["diverged"][0, :] = True
+        return metrics
+
+    out = tmp_path / "run"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(wmr_gym, "rollout_many", infinite_energy_for_the_first)
+        assert main([*TUNE, "--budget", "20", "--out", str(out), "--json"]) == 0
+        doc = strict_json(capsys.readouterr().out)
+        summary = strict_json((out / "summary.json").read_text())
+        assert doc["hand_tuned"]["metrics"]["scenarios"]["paper-origin"]["energy"] is None
+        assert summary["hand_tuned"] == doc["hand_tuned"]
+        assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
+    table = capsys.readouterr().out
+    assert "paper-origin (diverged)" in table and "inf" not in table and "nan" not in table
+
+
+def sigint_while_writing(monkeypatch):
+    """SIGINT delivered to this process as a search starts writing its outputs."""
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers need the main thread")
+    real = search.write_outputs
+
+    def write_after_sigint(*args, **kwargs):
+        signal.raise_signal(signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(search, "write_outputs", write_after_sigint)
+
+
+def test_sigint_while_outputs_are_written_lets_them_finish_then_exits_130(
+    tmp_path, capsys, monkeypatch
+):
+    sigint_while_writing(monkeypatch)
+    out = tmp_path / "run"
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 130
+    assert capsys.readouterr().err == "interrupted\n"
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+    assert (out / "convergence.png").read_bytes().endswith(b"IEND\xaeB`\x82")
+
+
+def test_sigint_while_the_main_job_writes_a_search_stops_the_main_job(
+    tmp_path, capsys, monkeypatch
+):
+    sigint_while_writing(monkeypatch)
+    monkeypatch.setattr(main_job, "MAIN_BUDGET", 20)
+    monkeypatch.setattr(main_job, "ORIGIN_BUDGET", 10)
+    assert main_job.run_main_job(out=tmp_path, progress=False) == 130
+    assert capsys.readouterr().err == "interrupted\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["backstepping"]
+    assert not (tmp_path / "table.md").exists()
