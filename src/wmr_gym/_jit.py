@@ -1,17 +1,53 @@
 """The one numba configuration of the package: cached on disk, numpy's float semantics (a division
-by zero gives inf or NaN, which the kernel reports as divergence, instead of a Python exception)."""
+by zero gives inf or NaN, which the kernel reports as divergence, instead of a Python exception).
+
+Where numba finds no place to keep its cache (a read-only install with no writable home or
+``NUMBA_CACHE_DIR``), the functions compile on every run instead, with one warning.
+"""
 
 from __future__ import annotations
 
 import types
+import warnings
 from collections.abc import Callable
 from functools import partial
 from typing import Any
 
 from numba import njit, typeof
 
-jit = partial(njit, cache=True, error_model="numpy")
-parallel_jit = partial(njit, cache=True, error_model="numpy", parallel=True)
+_warned = False
+
+
+def cached(decorator: Callable, func: Callable, **options: Any) -> Callable:
+    """``decorator(cache=True, **options)(func)``, or without the disk cache if numba has no
+    locator for it (warning once per process)."""
+    global _warned
+    try:
+        return decorator(cache=True, **options)(func)
+    except RuntimeError as exc:
+        if "no locator available" not in str(exc):
+            raise
+        if not _warned:
+            warnings.warn(
+                f"numba cannot cache compiled code here ({exc}); wmr_gym compiles its kernel on "
+                "every run (set NUMBA_CACHE_DIR to a writable folder to keep it)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            _warned = True
+        return decorator(cache=False, **options)(func)
+
+
+def jit(func: Callable | None = None, **options: Any):
+    """``numba.njit`` with the package's settings; ``@jit`` or ``jit(**options)(func)``."""
+    if func is None:
+        return lambda f: cached(njit, f, error_model="numpy", **options)
+    return cached(njit, func, error_model="numpy", **options)
+
+
+def parallel_jit(func: Callable | None = None, **options: Any):
+    """:func:`jit` with ``parallel=True`` (``prange`` loops run in threads)."""
+    return jit(func, parallel=True, **options)
 
 
 def twin_builds(loop: Callable) -> tuple[Callable, Callable]:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .kernel import MAX_DISTANCE
 from .params import RobotParams
 from .realism import Realism
 from .references import (
@@ -18,6 +19,17 @@ from .references import (
     reference_kind,
 )
 from .validation import finite_vector, positive
+
+
+def check_posture(name: str, value: object) -> np.ndarray:
+    """A start posture (x [m], y [m], theta [rad]): three finite numbers, the position within the
+    kernel's bounds (|x|, |y| <= MAX_DISTANCE), so that every observation stays finite."""
+    posture = finite_vector(name, value, 3, "numbers (x, y, theta)")
+    if np.any(np.abs(posture[:2]) > MAX_DISTANCE):
+        raise ValueError(
+            f"{name} must lie within {MAX_DISTANCE:g} m of the origin on x and y, got {value!r}"
+        )
+    return posture
 
 
 @dataclass(frozen=True)
@@ -50,7 +62,7 @@ class Scenario:
     def __post_init__(self) -> None:
         positive("duration", self.duration, "s")
         reference_kind(self.reference)
-        finite_vector("initial_posture", self.initial_posture, 3, "numbers (x, y, theta)")
+        check_posture("initial_posture", self.initial_posture)
         finite_vector("initial_velocity", self.initial_velocity, 2, "numbers (v, omega)")
         if not isinstance(self.plant, RobotParams):
             raise ValueError(f"plant must be a RobotParams, got {self.plant!r}")

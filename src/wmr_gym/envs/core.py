@@ -25,7 +25,7 @@ from .._jit import bind
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..scenario_sets import ScenarioSet
-from ..scenarios import Scenario, get_scenario
+from ..scenarios import Scenario, check_posture, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit
 from ..validation import finite_vector, one_of, positive, whole_steps
 from .observation import (
@@ -114,7 +114,8 @@ def make_config(
     if initial_posture_noise is not None:
         what = "half-widths >= 0 (x [m], y [m], theta [rad])"
         noise = finite_vector("initial_posture_noise", initial_posture_noise, 3, what)
-        if np.any(noise < 0):
+        if np.any(noise < 0) or np.any(noise[:2] > kernel.MAX_DISTANCE):
+            what += f", the position ones <= {kernel.MAX_DISTANCE:g} m"
             raise ValueError(
                 f"initial_posture_noise must be 3 finite {what}, got {initial_posture_noise!r}"
             )
@@ -140,7 +141,7 @@ def start_posture(
     scenario's, perturbed by a uniform draw in [-noise, noise] from ``rng`` when noise is set
     (``rng`` is not drawn from otherwise)."""
     if override is not None:
-        return finite_vector("options['initial_posture']", override, 3, "numbers (x, y, theta)")
+        return check_posture("options['initial_posture']", override)
     posture = np.asarray(scenario.initial_posture, dtype=float)
     if np.any(noise > 0):
         posture = posture + rng.uniform(-noise, noise)
