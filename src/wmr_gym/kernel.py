@@ -387,7 +387,10 @@ def _control(member, s, t, memory, ext_tau, dt, first):
 def _wheel_torques_at(v, w, tau, load, coef):
     """The torques the wheels receive at speeds (v, w): the held ``tau`` = (tau_R, tau_L), plus
     the disturbance and minus the friction of ``load`` = (on, tau_d,R, tau_d,L, b, c, omega_s)
-    (:mod:`wmr_gym.realism`); exactly ``tau`` when ``on`` is False (the ideal model)."""
+    (:mod:`wmr_gym.realism`); exactly ``tau`` when ``load`` is None (an ideal batch) or ``on``
+    is False."""
+    if load is None:  # an ideal batch: compiled out
+        return tau
     on, d_r, d_l, viscous, coulomb, smoothing = load
     if not on:
         return tau
@@ -539,7 +542,10 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
     member = (m.controller, m.gains[i], m.nominal[i], m.ref_kind[i], m.ref[i])
     limit = m.torque_limit[i]
     plant = m.plant[i]
-    load = (False, 0.0, 0.0, 0.0, 0.0, 1.0)  # the ideal model's: nothing added to the wheels
+    if imp is None:
+        load = None  # nothing added to the wheels, and that branch compiled out
+    else:
+        load = (False, 0.0, 0.0, 0.0, 0.0, 1.0)
     if imp is not None:
         rz = imp.realism[i]
         seed = imp.noise_seed[i]
