@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wmr_gym import LineReference, RobotParams, Scenario, kernel
+from wmr_gym import LineReference, Realism, RobotParams, Scenario, kernel
 from wmr_gym.simulation import build_batch
 
 
@@ -65,8 +65,10 @@ def design(params) -> DesignModel:
     return DesignModel(params)
 
 
-def _open_loop(plant, state0, torques, dt, n_steps):
-    """States (n_steps + 1, 5) of the kernel's plant under wheel torques held at ``torques``.
+def _open_loop(plant, state0, torques, dt, n_steps, realism=None):
+    """States (n_steps + 1, 5) of the kernel's plant under wheel torque commands ``torques``:
+    (tau_R, tau_L) held throughout, or one row per sample (n_steps, 2); ``realism`` a
+    ``wmr_gym.Realism`` or None.
 
     Runs the compiled kernel in torque mode one sample per call, the envs' path.
     """
@@ -77,14 +79,16 @@ def _open_loop(plant, state0, torques, dt, n_steps):
         duration=n_steps * dt,
         initial_velocity=tuple(state0[3:]),
         plant=plant,
+        realism=Realism() if realism is None else realism,
     )
     b = build_batch([sc], "torque", np.zeros((1, 1)), dt=dt)
     assert b.n_steps == n_steps
-    ms = kernel.new_member_state(b.state0, n_steps, 0)
-    ms.ext_tau[0] = torques
+    commands = np.broadcast_to(np.asarray(torques, dtype=float), (n_steps, 2))
+    ms = kernel.new_member_state(b.state0, n_steps, sc.realism.delay)
     out = np.empty((n_steps + 1, 5))
     out[0] = ms.state[0]
     for k in range(n_steps):
+        ms.ext_tau[0] = commands[k]
         ms.k0[0], ms.k1[0] = k, k + 1
         kernel.advance_batch_serial(b.members, ms, b.horizon, b.imperfections)
         out[k + 1] = ms.state[0]
@@ -94,5 +98,5 @@ def _open_loop(plant, state0, torques, dt, n_steps):
 
 @pytest.fixture
 def open_loop():
-    """``open_loop(plant, state0, (tau_R, tau_L), dt, n_steps) -> (n_steps + 1, 5) states``."""
+    """``open_loop(plant, state0, torques, dt, n_steps, realism=None) -> (n_steps + 1, 5)``."""
     return _open_loop

@@ -9,8 +9,9 @@ import math
 
 import numpy as np
 import pytest
+from conftest import _open_loop
 
-from wmr_gym import LineReference, RobotParams, Scenario, get_scenario, kernel, rollout, simulate
+from wmr_gym import RobotParams, get_scenario, kernel, rollout, simulate
 from wmr_gym.controllers import BacksteppingGains, PIDGains
 from wmr_gym.realism import STREAM, Realism, normal_draw
 from wmr_gym.simulation import build_batch
@@ -19,29 +20,9 @@ PAPER = RobotParams.paper()
 J = PAPER.mass * PAPER.com_offset**2 + PAPER.inertia  # m a^2 + I
 
 
-def open_loop_states(realism, state0, torques, dt, n_steps, plant=PAPER):
-    """States (n_steps + 1, 5) of the kernel's plant in torque mode under the per-sample wheel
-    torque commands ``torques`` (n_steps, 2), one sample per call (the envs' path)."""
-    sc = Scenario(
-        "open-loop",
-        LineReference(),
-        tuple(state0[:3]),
-        duration=n_steps * dt,
-        initial_velocity=tuple(state0[3:]),
-        plant=plant,
-        realism=realism,
-    )
-    b = build_batch([sc], "torque", np.zeros((1, 1)), dt=dt)
-    ms = kernel.new_member_state(b.state0, n_steps, realism.delay)
-    out = np.empty((n_steps + 1, 5))
-    out[0] = ms.state[0]
-    for k in range(n_steps):
-        ms.ext_tau[0] = torques[k]
-        ms.k0[0], ms.k1[0] = k, k + 1
-        kernel.advance_batch_serial(b.members, ms, b.horizon, b.imperfections)
-        out[k + 1] = ms.state[0]
-    assert ms.acc[0, kernel.ACC.diverged] == 0.0
-    return out
+def open_loop_states(realism, state0, torques, dt, n_steps):
+    """The shared open-loop plant (``conftest``) of the paper's robot with these options."""
+    return _open_loop(PAPER, state0, torques, dt, n_steps, realism)
 
 
 def test_default_realism_is_off_and_changes_no_bit():
