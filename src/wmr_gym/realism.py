@@ -48,7 +48,7 @@ import numpy as np
 from ._jit import jit
 from .layouts import index_table
 from .params import RobotParams
-from .validation import finite, non_negative, one_of, positive, real_number
+from .validation import finite, non_negative, one_of, positive
 
 DISTURBANCE_KINDS = {"none": 0, "constant": 1, "step": 2, "noise": 3}
 NO_DISTURBANCE, CONSTANT, STEP, NOISE = 0, 1, 2, 3
@@ -202,9 +202,7 @@ class Realism:
 def _numbers(name: str, values: tuple, size: int) -> tuple[float, ...]:
     if not isinstance(values, (tuple, list)) or len(values) != size:
         raise ValueError(f"{name} must be {size} numbers, got {values!r}")
-    return tuple(
-        finite(f"{name}[{i}]", real_number(f"{name}[{i}]", v)) for i, v in enumerate(values)
-    )
+    return tuple(finite(f"{name}[{i}]", v) for i, v in enumerate(values))
 
 
 # --- compiled pieces -----------------------------------------------------------------------------

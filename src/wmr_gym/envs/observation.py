@@ -222,7 +222,8 @@ def _decide(m, ms, ep, horizon, settings, actions, imp):
     ``bad`` is :func:`first_bad_action` of ``actions`` (B, k) float64; if it is not -1 nothing
     changes. Else the active members' windows open (:func:`_open_windows`), every member advances
     through the kernel, and the observation, end flags, rewards and metrics of ``ep`` are
-    refreshed; ``ended`` counts the episodes that ended.
+    refreshed; ``ended`` counts the episodes that ended. ``imp`` is the batch's
+    :class:`~wmr_gym.kernel.Imperfections`, or None for ideal robots (compiled without them).
     """
     bad = first_bad_action(actions, ep.flags)
     if bad >= 0:
