@@ -513,3 +513,32 @@ def test_sigint_while_the_main_job_writes_a_search_stops_the_main_job(
     assert capsys.readouterr().err == "interrupted\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["backstepping"]
     assert not (tmp_path / "table.md").exists()
+
+
+def test_overwrite_also_discards_a_pickle_checkpoint_of_an_earlier_version(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "checkpoint.pkl").write_bytes(b"not loaded")
+    assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 2
+    one_line_error(capsys, "holds the checkpoint of an earlier search")
+    assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
+    assert not (out / "checkpoint.pkl").exists() and (out / "checkpoint.npz").exists()
+
+
+def test_a_reader_that_closes_stdout_ends_the_command_quietly_with_the_sigpipe_status():
+    """``python -m tune evaluate --json | true``: status 141 (128 + SIGPIPE), nothing on stderr."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first write
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "tune", "evaluate", "--controller", "pid", "--json"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            timeout=120,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == ""

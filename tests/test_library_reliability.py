@@ -42,6 +42,11 @@ def test_an_env_with_a_huge_torque_limit_reports_finite_metrics():
          r"initial_posture must lie within 1e\+06 m .* got \(0\.0, 2000000\.0, 0\.0\)"),
         (lambda: wmr_gym.simulate("circle", "pid", dt=np.float32(0.0)), r"dt must be finite and > 0 s"),
         (lambda: gym.make("wmr_gym/WMRTorque-v0", control_period=0), r"control_period must be finite and > 0 s, got 0"),
+        (lambda: wmr_gym.simulate("circle", "pid", dt=5e-324), r"duration 20\.0 s is inf steps of dt = 5e-324 s; at most 1e\+09"),
+        (lambda: wmr_gym.rollout(wmr_gym.get_scenario("circle", duration=1e300), "pid", np.ones(9)), r"duration 1e\+300 s is 1e\+303 steps"),
+        (lambda: wmr_gym.simulate("circle", "pid", dt=1e-7), r"200000001 samples needs 22\.4 GiB; at most 4 GiB \(use rollout"),
+        (lambda: wmr_gym.rollout("circle", "pid", np.ones((0, 9))), r"pid gains must have at least one row, got shape \(0, 9\)"),
+        (lambda: wmr_gym.rollout_many(["circle"] * 2, "pid", np.broadcast_to(np.ones(9), (5_000_001, 9))), r"5000001 gain rows x 2 scenarios is more than the 10000000 members"),
     ],
 )  # fmt: skip
 def test_out_of_range_inputs_are_refused_naming_them(make, message):

@@ -47,4 +47,8 @@ if status == 130:
         except (OSError, ValueError):
             pass
     os._exit(130)
+try:
+    sys.stdout.flush()
+except BrokenPipeError:
+    status = cli.stdout_closed()
 sys.exit(status)

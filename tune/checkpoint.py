@@ -111,6 +111,9 @@ def checkpoint_bytes(config: SearchConfig, state: SearchState) -> bytes:
 def save_checkpoint(out: str | os.PathLike, config: SearchConfig, state: SearchState) -> None:
     """Write the checkpoint of ``state`` atomically."""
     write_atomic_bytes(checkpoint_path(out), checkpoint_bytes(config, state))
+    # A pickle of an earlier version in the folder is superseded (a fresh run into a folder holding
+    # one needs --overwrite); leaving it would make the folder look resumable from it.
+    (Path(out) / LEGACY_CHECKPOINT).unlink(missing_ok=True)
 
 
 def load_checkpoint(out: str | os.PathLike, config: SearchConfig) -> SearchState:

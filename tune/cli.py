@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import re
 import signal
 import sys
@@ -20,6 +21,7 @@ from collections.abc import Iterator, Sequence
 from .errors import CliError
 
 INTERRUPTED_STATUS = 130  # 128 + SIGINT, the shell's convention
+BROKEN_PIPE_STATUS = 141  # 128 + SIGPIPE
 
 # A negative number as an option's value (``--dt -1e-3``, ``--seed -1``, ``--dt -inf``) rather than
 # an option name, so that the value is reported as bad, not as a missing argument.
@@ -114,12 +116,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return stdout_closed()
     except OSError as exc:
         print(f"error: {_os_error(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return INTERRUPTED_STATUS
+
+
+def stdout_closed() -> int:
+    """The reader of stdout has gone (``python -m tune ... | head``): no message, the status of
+    death by SIGPIPE, as a shell pipeline's other programs give; stdout is pointed at the null
+    device so that the interpreter's final flush does not fail again."""
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return BROKEN_PIPE_STATUS
 
 
 def _os_error(exc: OSError) -> str:

@@ -19,6 +19,11 @@ from .references import reference_kind
 from .scenarios import Scenario, get_scenario
 from .validation import one_of, positive, whole_steps
 
+# A batch's kernel state takes about 1.5 kB per member (15 GB at this cap), and a kept trajectory
+# 8 bytes per column and sample (about 130 B per step).
+MAX_MEMBERS = 10_000_000
+MAX_TRAJECTORY_BYTES = 4 * 2**30
+
 
 def validate_dt(dt: float) -> float:
     """The integration and control period [s]: a finite number > 0."""
@@ -108,6 +113,8 @@ def build_batch(
     ctrl = controller_kind(controller)
     dt = validate_dt(dt)
     limit = validate_torque_limit(torque_limit)
+    if not 1 <= len(scenarios) <= MAX_MEMBERS:
+        raise ValueError(f"a batch has 1 to {MAX_MEMBERS} members, got {len(scenarios)}")
     durations = {s.duration for s in scenarios}
     if len(durations) != 1:
         raise ValueError(f"a batch needs one duration, got {sorted(durations)}")
@@ -233,6 +240,13 @@ def run_batch(batch: Batch, *, trajectories: bool = False) -> kernel.RolloutOutp
     and, if ``trajectories``, the rows (B, n_steps + 1, N_COLUMNS). A single member runs on one
     thread (no thread start-up), a batch threaded over members."""
     rows = batch.n_steps + 1 if trajectories else 0
+    need = batch.size * rows * kernel.N_COLUMNS * 8
+    if need > MAX_TRAJECTORY_BYTES:
+        raise ValueError(
+            f"keeping {batch.size} trajectories of {rows} samples needs {need / 2**30:.1f} GiB; at "
+            f"most {MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB (use rollout for metrics only, or a "
+            "larger dt or a shorter duration)"
+        )
     out = kernel.RolloutOutput(
         metrics=np.empty((batch.size, kernel.N_METRICS)),
         samples=np.zeros(batch.size, dtype=np.int64),
@@ -288,6 +302,13 @@ def rollout_many(
         raise ValueError(
             f"{controller} gains must have shape (P, {len(cls.names())}) in the order "
             f"{cls.names()}, got {np.shape(gains)}"
+        )
+    if g.shape[0] == 0:
+        raise ValueError(f"{controller} gains must have at least one row, got shape {g.shape}")
+    if g.shape[0] * len(scenarios) > MAX_MEMBERS:
+        raise ValueError(
+            f"{g.shape[0]} gain rows x {len(scenarios)} scenarios is more than the "
+            f"{MAX_MEMBERS} members a batch may have"
         )
     resolved = [get_scenario(s) for s in scenarios]
     if not resolved:

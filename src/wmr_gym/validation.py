@@ -14,6 +14,10 @@ from typing import Any
 
 import numpy as np
 
+# The most integration steps one run may take: about 5 minutes of one core for one robot, and far
+# below where a step count stops being exact in a float or overflows the kernel's int64 counters.
+MAX_STEPS = 10**9
+
 
 def real_number(name: str, value: Any) -> float:
     """``value`` as a float if it is a real number (NaN and infinities included), else ValueError."""
@@ -75,7 +79,12 @@ def finite_vector(name: str, value: Any, size: int, what: str = "numbers") -> np
 
 def whole_steps(name: str, span: float, dt: float) -> int:
     """The number of steps n >= 1 of ``dt`` [s] in ``span`` [s], which must be a whole number."""
-    n = round(span / dt)
+    ratio = span / dt
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise ValueError(
+            f"{name} {span!r} s is {ratio:.3g} steps of dt = {dt!r} s; at most {MAX_STEPS:.0e}"
+        )
+    n = round(ratio)
     if n < 1 or abs(n * dt - span) > 1e-9 * max(1.0, span):
         raise ValueError(f"{name} {span!r} s is not a whole number of steps of dt = {dt!r} s")
     return int(n)
