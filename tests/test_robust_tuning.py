@@ -96,9 +96,21 @@ def test_bad_robust_tuning_arguments_exit_2_with_one_line(tmp_path, capsys, extr
     assert not (tmp_path / "x").exists()
 
 
-def test_risk_without_a_scenario_set_is_refused(capsys):
-    assert main(["tune", "--controller", "pid", "--risk", "cvar:0.5"]) == 2
-    assert "--risk and --nominal-gains go with --scenario-set" in capsys.readouterr().err
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--risk", "cvar:0.5"], "--risk goes with --scenario-set, which is not given"),
+        (["--held-out", "3", "--variants", "4"], "--variants, --held-out go with --scenario-set"),
+        (["--set-seed", "0"], "--set-seed goes with --scenario-set"),
+        (["--nominal-gains", "x.json"], "--nominal-gains goes with --scenario-set"),
+    ],
+)
+def test_scenario_set_options_without_a_scenario_set_are_refused(tmp_path, capsys, extra, message):
+    out = tmp_path / "x"
+    assert main(["tune", "--controller", "pid", *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not out.exists()
 
 
 def test_the_robustness_report_quick_run_writes_its_tables_and_figures(tmp_path):

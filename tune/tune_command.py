@@ -73,18 +73,18 @@ def add_parser(sub) -> None:
         help="robust tuning: aggregate the cost over --variants training variants of this set "
         "instead of --scenario, then score on its held-out split",
     )
-    p.add_argument("--variants", type=int, default=32, help="training variants (default 32)")
-    p.add_argument("--set-seed", type=int, default=0, help="the scenario set's seed (default 0)")
+    p.add_argument("--variants", type=int, default=None, help="training variants (default 32)")
+    p.add_argument("--set-seed", type=int, default=None, help="the scenario set's seed (default 0)")
     p.add_argument(
         "--risk",
-        default="mean",
+        default=None,
         metavar="{mean,cvar:A}",
         help="aggregate over variants by their mean or the CVaR of the worst fraction A",
     )
     p.add_argument(
         "--held-out",
         type=int,
-        default=DEFAULT_HELD_OUT,
+        default=None,
         help=f"held-out variants to score on (default {DEFAULT_HELD_OUT})",
     )
     p.add_argument(
@@ -139,7 +139,23 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
     if repeated:
         raise CliError(f"--scenario {', '.join(repeated)} given more than once")
     robust = {}
-    if args.scenario_set is not None:
+    set_options = {
+        "--variants": args.variants,
+        "--set-seed": args.set_seed,
+        "--risk": args.risk,
+        "--held-out": args.held_out,
+        "--nominal-gains": args.nominal_gains,
+    }
+    if args.scenario_set is None:
+        given = [name for name, value in set_options.items() if value is not None]
+        if given:
+            verb = "goes" if len(given) == 1 else "go"
+            raise CliError(f"{', '.join(given)} {verb} with --scenario-set, which is not given")
+    else:
+        args.variants = 32 if args.variants is None else args.variants
+        args.set_seed = 0 if args.set_seed is None else args.set_seed
+        args.risk = "mean" if args.risk is None else args.risk
+        args.held_out = DEFAULT_HELD_OUT if args.held_out is None else args.held_out
         if args.scenario:
             raise CliError("--scenario and --scenario-set exclude each other; give one")
         if not 1 <= args.variants <= MAX_SET_VARIANTS:
@@ -160,8 +176,6 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
         }
         tasks = ScenarioSet(args.scenario_set, "train", args.set_seed).draw(args.variants)
         scenarios = tuple(s.name for s in tasks)
-    elif args.risk != "mean" or args.nominal_gains is not None:
-        raise CliError("--risk and --nominal-gains go with --scenario-set")
     freeze = tuple(dict.fromkeys(n.strip() for n in args.freeze.split(",") if n.strip()))
     unknown = [n for n in freeze if n not in names]
     if unknown:
