@@ -542,3 +542,13 @@ def test_a_reader_that_closes_stdout_ends_the_command_quietly_with_the_sigpipe_s
     finally:
         os.close(write_end)
     assert proc.returncode == 141 and proc.stderr == ""
+
+
+def test_a_generation_beyond_the_run_cap_is_refused_before_any_work(tmp_path, capsys):
+    """10,000 candidates x 101 variants is over the 1,000,000 runs a generation may have."""
+    args = ["tune", "--controller", "pid", "--scenario-set", "nominal", "--variants", "101"]
+    assert main([*args, "--popsize", "10000", "--out", str(tmp_path / "x")]) == 2
+    one_line_error(
+        capsys, "--popsize 10000 x 101 scenarios is 1010000 runs per generation; at most 1000000"
+    )
+    assert not (tmp_path / "x").exists()

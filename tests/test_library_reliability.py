@@ -45,6 +45,8 @@ def test_an_env_with_a_huge_torque_limit_reports_finite_metrics():
         (lambda: wmr_gym.simulate("circle", "pid", dt=5e-324), r"duration 20\.0 s is inf steps of dt = 5e-324 s; at most 1e\+09"),
         (lambda: wmr_gym.rollout(wmr_gym.get_scenario("circle", duration=1e300), "pid", np.ones(9)), r"duration 1e\+300 s is 1e\+303 steps"),
         (lambda: wmr_gym.simulate("circle", "pid", dt=1e-7), r"200000001 samples needs 22\.4 GiB; at most 4 GiB \(use rollout"),
+        (lambda: gym.make_vec("wmr_gym/WMRTorque-v0", num_envs=10**9, vectorization_mode="vector_entry_point"), r"num_envs must be an integer in \[1, 10000000\], got 1000000000"),
+        (lambda: gym.make_vec("wmr_gym/WMRTorque-v0", num_envs=20_000, vectorization_mode="vector_entry_point"), r"20000 robots over 20000 steps need 6\.0 GiB of kernel state"),
         (lambda: wmr_gym.rollout("circle", "pid", np.ones((0, 9))), r"pid gains must have at least one row, got shape \(0, 9\)"),
         (lambda: wmr_gym.rollout_many(["circle"] * 2, "pid", np.broadcast_to(np.ones(9), (5_000_001, 9))), r"5000001 gain rows x 2 scenarios is more than the 10000000 members"),
     ],

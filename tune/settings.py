@@ -25,6 +25,7 @@ NSGA2_OBJECTIVES = ("tracking_cost", "energy_cost")
 # the budget cap), and is rewritten after every generation.
 MAX_BUDGET = 100_000  # evaluations of one search
 MAX_POPSIZE = 10_000  # candidates per generation
+MAX_GENERATION_RUNS = 1_000_000  # candidates x scenarios of one generation: about 1.5 GB
 
 
 @dataclass(frozen=True)

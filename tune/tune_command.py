@@ -39,6 +39,7 @@ from .search import run_search
 from .settings import (
     DEFAULT_BUDGET,
     MAX_BUDGET,
+    MAX_GENERATION_RUNS,
     MAX_POPSIZE,
     PAPER_SCENARIOS,
     PAPER_TORQUE_LIMIT,
@@ -194,6 +195,11 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
         )
     if popsize > MAX_POPSIZE:
         raise CliError(f"--popsize must be <= {MAX_POPSIZE}, got {popsize}")
+    if popsize * len(scenarios) > MAX_GENERATION_RUNS:
+        raise CliError(
+            f"--popsize {popsize} x {len(scenarios)} scenarios is {popsize * len(scenarios)} runs "
+            f"per generation; at most {MAX_GENERATION_RUNS}"
+        )
     if args.budget > MAX_BUDGET:
         raise CliError(f"--budget must be <= {MAX_BUDGET} evaluations, got {args.budget}")
     if args.budget < popsize:

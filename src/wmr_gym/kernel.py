@@ -191,11 +191,31 @@ def new_accumulators(batch):
     return acc
 
 
+# The most members one batch may have (a rollout holds about 1.5 kB of inputs and outputs per
+# member, 15 GB at this cap), and the most memory one batch's MemberState may take: its |z| window
+# keeps every sample of every member (16 B per sample: 320 kB per env over a 20 s horizon at 1 ms),
+# because the settling times are only known once the run has ended.
+MAX_MEMBERS = 10_000_000
+MAX_STATE_BYTES = 4 * 2**30
+
+
+def check_state_size(size: int, n_steps: int, max_delay: int) -> None:
+    """ValueError if :func:`new_member_state` of ``size`` members would take more than
+    ``MAX_STATE_BYTES``."""
+    need = 8 * size * ((n_steps + 1) * len(Z_WINDOW) + 2 * max(max_delay, 1) + 64)
+    if need > MAX_STATE_BYTES:
+        raise ValueError(
+            f"{size} robots over {n_steps} steps need {need / 2**30:.1f} GiB of kernel state "
+            f"(each keeps |z1|, |z2| of every sample); at most {MAX_STATE_BYTES / 2**30:.0f} GiB: "
+            "fewer robots, a larger dt or a shorter duration"
+        )
+
+
 @jit
 def new_member_state(state0, n_steps, max_delay):
     """Fresh :class:`MemberState` of ``state0`` (B, len(STATE)) members: zero controller memory
     and torques, empty windows, an unwritten |z| window, room for ``max_delay`` samples of
-    actuator delay."""
+    actuator delay (:func:`check_state_size` tells beforehand whether a batch fits)."""
     size = state0.shape[0]
     return MemberState(
         state0.copy(),

@@ -19,9 +19,7 @@ from .references import reference_kind
 from .scenarios import Scenario, get_scenario
 from .validation import one_of, positive, whole_steps
 
-# A batch's kernel state takes about 1.5 kB per member (15 GB at this cap), and a kept trajectory
-# 8 bytes per column and sample (about 130 B per step).
-MAX_MEMBERS = 10_000_000
+# A kept trajectory takes 8 bytes per column and sample (about 110 B per step).
 MAX_TRAJECTORY_BYTES = 4 * 2**30
 
 
@@ -113,8 +111,8 @@ def build_batch(
     ctrl = controller_kind(controller)
     dt = validate_dt(dt)
     limit = validate_torque_limit(torque_limit)
-    if not 1 <= len(scenarios) <= MAX_MEMBERS:
-        raise ValueError(f"a batch has 1 to {MAX_MEMBERS} members, got {len(scenarios)}")
+    if not 1 <= len(scenarios) <= kernel.MAX_MEMBERS:
+        raise ValueError(f"a batch has 1 to {kernel.MAX_MEMBERS} members, got {len(scenarios)}")
     durations = {s.duration for s in scenarios}
     if len(durations) != 1:
         raise ValueError(f"a batch needs one duration, got {sorted(durations)}")
@@ -305,10 +303,10 @@ def rollout_many(
         )
     if g.shape[0] == 0:
         raise ValueError(f"{controller} gains must have at least one row, got shape {g.shape}")
-    if g.shape[0] * len(scenarios) > MAX_MEMBERS:
+    if g.shape[0] * len(scenarios) > kernel.MAX_MEMBERS:
         raise ValueError(
             f"{g.shape[0]} gain rows x {len(scenarios)} scenarios is more than the "
-            f"{MAX_MEMBERS} members a batch may have"
+            f"{kernel.MAX_MEMBERS} members a batch may have"
         )
     resolved = [get_scenario(s) for s in scenarios]
     if not resolved:

@@ -251,6 +251,7 @@ class RobotBatch:
         self.imperfections = b.imperfections
         delays = [s.realism.delay for s in scenarios]
         max_delay = max(self.max_delay, *delays)
+        kernel.check_state_size(size, b.n_steps, max_delay)
         self.member_state = kernel.new_member_state(b.state0, b.n_steps, max_delay)
         self.state = self.member_state.state
         self.n_obs = len(observation_names(cfg.gains_mode))

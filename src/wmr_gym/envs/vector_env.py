@@ -11,6 +11,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .. import kernel
 from ..cost import CostWeights
 from ..kernel import POSITION, POSTURE
 from ..metrics import metrics_to_dict
@@ -89,9 +90,11 @@ class WMRVectorEnv(VectorEnv):
         if (
             isinstance(num_envs, bool)
             or not isinstance(num_envs, (int, np.integer))
-            or num_envs < 1
+            or not 1 <= num_envs <= kernel.MAX_MEMBERS
         ):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+            raise ValueError(
+                f"num_envs must be an integer in [1, {kernel.MAX_MEMBERS}], got {num_envs!r}"
+            )
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool)
             or not isinstance(max_episode_steps, (int, np.integer))
