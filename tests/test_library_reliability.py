@@ -47,6 +47,7 @@ def test_an_env_with_a_huge_torque_limit_reports_finite_metrics():
         (lambda: wmr_gym.simulate("circle", "pid", dt=1e-7), r"200000001 samples needs 22\.4 GiB; at most 4 GiB \(use rollout"),
         (lambda: gym.make_vec("wmr_gym/WMRTorque-v0", num_envs=10**9, vectorization_mode="vector_entry_point"), r"num_envs must be an integer in \[1, 10000000\], got 1000000000"),
         (lambda: gym.make_vec("wmr_gym/WMRTorque-v0", num_envs=20_000, vectorization_mode="vector_entry_point"), r"20000 robots over 20000 steps need 6\.0 GiB of kernel state"),
+        (lambda: wmr_gym.linearize(wmr_gym.RobotParams.paper(), v=float("nan")), r"v must be a finite number m/s, got nan"),
         (lambda: wmr_gym.rollout("circle", "pid", np.ones((0, 9))), r"pid gains must have at least one row, got shape \(0, 9\)"),
         (lambda: wmr_gym.rollout_many(["circle"] * 2, "pid", np.broadcast_to(np.ones(9), (5_000_001, 9))), r"5000001 gain rows x 2 scenarios is more than the 10000000 members"),
     ],
@@ -69,3 +70,8 @@ def test_complex_actions_are_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"actions must be real numbers, got array\(\[0\.1\+1\.j"):
         env.step(np.array([0.1 + 1j, 0.0]))
+
+
+def test_a_nominal_model_that_is_not_robot_params_is_refused():
+    with pytest.raises(TypeError, match="nominal must be a RobotParams or None, got 'x'"):
+        wmr_gym.simulate("circle", "pid", nominal="x")

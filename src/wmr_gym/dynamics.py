@@ -17,6 +17,7 @@ import numpy as np
 
 from ._jit import jit
 from .params import COEF, RobotParams
+from .validation import finite
 
 
 @jit
@@ -80,6 +81,9 @@ def linearize(
     paper's equilibrium (v = 1.4 m/s, omega = 0) this is eq. (12): A = [[0, 0], [0, -23.3]],
     B = [[103, 103], [7159, -7159]] (the paper rounds -23.3 to -23).
     """
+    if not isinstance(params, RobotParams):
+        raise TypeError(f"params must be a RobotParams, got {params!r}")
+    v, omega = finite("v", v, "m/s"), finite("omega", omega, "rad/s")
     a, c = params.com_offset, params.coriolis
     A = np.array([[0.0, 2.0 * a * omega], [-c * omega, -c * v]])
     bv, bw = params.v_gain, params.omega_gain

@@ -109,6 +109,8 @@ def build_batch(
     model of the robot (default: each scenario's plant as designed; the simulated plant is the
     one its realism options build, :meth:`~wmr_gym.realism.Realism.plant`)."""
     ctrl = controller_kind(controller)
+    if nominal is not None and not isinstance(nominal, RobotParams):
+        raise TypeError(f"nominal must be a RobotParams or None, got {nominal!r}")
     dt = validate_dt(dt)
     limit = validate_torque_limit(torque_limit)
     if not 1 <= len(scenarios) <= kernel.MAX_MEMBERS:
