@@ -14,7 +14,7 @@ diverged run's metrics cover only the samples before it (``diverged`` counts the
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -54,25 +54,32 @@ def held_out_scores(
     cost = cost_from_metrics(metrics, config.weights)
     out = {}
     for i, (label, g) in enumerate(gains.items()):
-        diverged = np.asarray(metrics["diverged"][i], dtype=bool)
-        kept = ~diverged
-        median, p95 = (
-            {"cost": float(np.median(cost[i]))},
-            {"cost": float(np.percentile(cost[i], 95))},
-        )
-        for name in HELD_OUT_METRICS:
-            values = np.asarray(metrics[name][i])[kept]
-            if values.size:
-                median[name] = float(np.median(values))
-                p95[name] = float(np.percentile(values, 95))
-        out[label] = {
-            "gains": dict(g),
-            "variants": n,
-            "diverged": int(diverged.sum()),
-            "median": median,
-            "p95": p95,
-        }
+        row = {name: np.asarray(values[i]) for name, values in metrics.items()}
+        out[label] = {"gains": dict(g), **variant_statistics(row, cost[i])}
     return out
+
+
+def variant_statistics(
+    metrics: Mapping[str, np.ndarray], cost: np.ndarray, names: Sequence[str] = HELD_OUT_METRICS
+) -> dict:
+    """``{"variants", "diverged", "median", "p95"}`` of one controller's runs on n variants
+    (``metrics`` and ``cost`` of shape (n,)): the cost's over every variant, the metrics' over
+    the variants that did not diverge (those of ``names``)."""
+    diverged = np.asarray(metrics["diverged"], dtype=bool)
+    kept = ~diverged
+    median = {"cost": float(np.median(cost))}
+    p95 = {"cost": float(np.percentile(cost, 95))}
+    for name in names:
+        values = np.asarray(metrics[name])[kept]
+        if values.size:
+            median[name] = float(np.median(values))
+            p95[name] = float(np.percentile(values, 95))
+    return {
+        "variants": int(diverged.size),
+        "diverged": int(diverged.sum()),
+        "median": median,
+        "p95": p95,
+    }
 
 
 def format_held_out(scores: Mapping[str, dict], set_name: str) -> str:

@@ -65,7 +65,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _robust_config(controller: str, sizes: dict) -> SearchConfig:
+def robust_config(controller: str, sizes: dict) -> SearchConfig:
     cls = gains_class(controller)
     tasks = ScenarioSet("realistic", "train", 0).draw(sizes["variants"])
     return SearchConfig(
@@ -91,7 +91,7 @@ def _swept(controller: str, gains: dict, variants: list, torque_limit: float) ->
     return np.where(m["diverged"], np.nan, m["itae_position"])
 
 
-def _sweeps(controller: str, gains: dict, n: int) -> dict:
+def mismatch_and_noise_sweeps(controller: str, gains: dict, n: int) -> dict:
     """ITAE of the three gain sets on n held-out tasks against mismatch size and noise level."""
     tasks = ScenarioSet("nominal", "held_out", 0).draw(n)
     rng = np.random.default_rng(0)
@@ -125,7 +125,7 @@ def _sweeps(controller: str, gains: dict, n: int) -> dict:
     return {"mismatch": np.array(mismatch), "noise": np.array(noise)}
 
 
-def _plot_sweep(path: Path, xs, sweeps: dict, key: str, xlabel: str) -> None:
+def plot_sweep(path: Path, xs, sweeps: dict, key: str, xlabel: str) -> None:
     fig, axes = report.new_figure((9.6, 3.8), ncols=len(CONTROLLERS))
     for ax, controller in zip(axes, CONTROLLERS, strict=True):
         values = sweeps[controller][key]  # (len(xs), 3, n)
@@ -277,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     results, sweeps = {}, {}
     for controller in CONTROLLERS:
-        config = _robust_config(controller, sizes)
+        config = robust_config(controller, sizes)
         folder = out / "robustness"
         progress = not args.no_progress
         robust = run_search(config, folder / f"{controller}-robust", progress=progress)
@@ -300,13 +300,13 @@ def run(args: argparse.Namespace) -> int:
             for name in SETS
         }
         results[controller] = {"gains": gains, "held_out": held_out}
-        sweeps[controller] = _sweeps(controller, gains, sizes["sweep"])
+        sweeps[controller] = mismatch_and_noise_sweeps(controller, gains, sizes["sweep"])
     wall = time.perf_counter() - t0
     figures = out / "figures"
-    _plot_sweep(
+    plot_sweep(
         figures / "robustness_mismatch.png", MISMATCH_SIZES, sweeps, "mismatch", "mismatch size s"
     )
-    _plot_sweep(
+    plot_sweep(
         figures / "robustness_noise.png", NOISE_LEVELS, sweeps, "noise", "sensor noise level"
     )
     report.write_json(out / "robustness.json", _json(results))
