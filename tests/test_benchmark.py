@@ -1,0 +1,104 @@
+"""``python -m tune benchmark``: the quick version's structure, the bound's ordering, and the
+committed table's deterministic rows against a fresh evaluation."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wmr_gym
+from tune.benchmark import plan, rows, tables
+from tune.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "results" / "benchmark.csv"
+
+
+def read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames), list(reader)
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("benchmark")
+    assert main(["benchmark", "--quick", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_the_quick_benchmark_writes_its_table_csv_and_figures(quick):
+    header, lines = read_csv(quick / "benchmark.csv")
+    assert tuple(header) == tables.CSV_COLUMNS
+    assert header[:4] == ["row", "controller", "scenario", "torque_limit"]
+    assert header[4 : 4 + len(wmr_gym.kernel.METRIC_NAMES)] == list(wmr_gym.kernel.METRIC_NAMES)
+    keys = list(dict.fromkeys(line["row"] for line in lines))
+    for expected in ("backstepping-paper", "pid-paper", "pid-pole-placement"):
+        assert expected in keys
+    for controller in plan.CONTROLLERS:
+        for optimizer in plan.OPTIMIZERS:
+            assert f"{controller}-{optimizer}" in keys
+        assert f"{controller}-nsga2-knee" in keys and f"{controller}-robust" in keys
+    for key in keys:
+        mine = {(line["scenario"], line["torque_limit"]) for line in lines if line["row"] == key}
+        want = {(c.scenario, repr(c.torque_limit)) for c in plan.LIMITED if key != "bound"}
+        assert want <= mine or key == "bound", key
+    # the paper's rows also without a limit (empty torque_limit)
+    unlimited = {line["row"] for line in lines if line["torque_limit"] == ""}
+    assert {"backstepping-paper", "pid-paper", "pid-pole-placement"} <= unlimited
+    for line in lines:
+        for name in header[4:]:
+            if line[name] != "":
+                assert math.isfinite(float(line[name])), (line["row"], name)
+    text = (quick / "benchmark.md").read_text()
+    assert "## Headline (0.3 N m per wheel)" in text and "--quick" in text
+    for c in (*plan.LIMITED, *plan.UNLIMITED):
+        assert f"## {c.label}" in text
+    figs = quick / "figures" / "benchmark"
+    names = {p.name for p in figs.glob("*.png")}
+    for scenario in plan.TRAJECTORY_SCENARIOS:
+        assert f"{scenario}_path.png" in names
+        assert {f"{scenario}_{q}.png" for q in ("errors", "velocity_errors", "torques")} <= names
+    assert {"pareto.png", "convergence.png", "mismatch.png"} <= names
+    assert all((figs / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
+
+
+def test_no_row_is_below_the_bound(quick):
+    _, lines = read_csv(quick / "benchmark.csv")
+    ratios = [
+        (line["row"], line["scenario"], float(line[name]))
+        for line in lines
+        for name in ("settling_ratio_to_bound", "cost_ratio_to_bound")
+        if line[name] != "" and line["row"] != "bound"
+    ]
+    below = [r for r in ratios if r[2] < 1.0]
+    assert not below, below
+
+
+def test_the_knee_is_the_front_point_farthest_from_the_chord():
+    # a convex front in log space with its elbow at (10, 10)
+    front = np.array([[1.0, 1000.0], [3.0, 100.0], [10.0, 10.0], [100.0, 3.0], [1000.0, 1.0]])
+    assert rows.knee_index(front) == 2
+
+
+@pytest.mark.skipif(not COMMITTED.exists(), reason="no committed benchmark yet")
+def test_the_committed_deterministic_rows_match_a_fresh_evaluation():
+    """Every figure of the paper's and the pole-placement rows in results/benchmark.csv."""
+    _, lines = read_csv(COMMITTED)
+    paper = {r.key: r for r in rows.paper_rows()}
+    checked = 0
+    for line in lines:
+        row = paper.get(line["row"])
+        if row is None or "held-out" in line["scenario"]:
+            continue
+        limit = None if line["torque_limit"] == "" else float(line["torque_limit"])
+        m = wmr_gym.simulate(line["scenario"], row.controller, row.gains[0], torque_limit=limit)
+        for name, value in m.metrics.items():
+            assert float(line[name]) == pytest.approx(float(value), rel=1e-9, abs=1e-12), name
+        assert float(line["cost"]) == pytest.approx(wmr_gym.cost_from_metrics(m.metrics), rel=1e-9)
+        checked += 1
+    assert checked == len(paper) * (len(plan.SHAPES) * 2)
