@@ -17,7 +17,7 @@ from .references import (
 )
 from .scenario_sets import ScenarioSet, scenario_set
 from .scenarios import SCENARIOS, Scenario, get_scenario
-from .simulation import Trajectory, rollout, rollout_many, simulate
+from .simulation import Trajectory, replay_torques, rollout, rollout_many, simulate
 
 __version__ = "0.1.0"
 
@@ -44,6 +44,7 @@ __all__ = [
     "get_scenario",
     "jacobian",
     "linearize",
+    "replay_torques",
     "rollout",
     "rollout_many",
     "scenario_set",

@@ -653,6 +653,31 @@ rollout_batch, rollout_batch_serial = twin_builds(_rollout_all)
 
 
 @jit
+def replay_member(m, state0, horizon, torques, out, imp):
+    """Member 0 of ``m`` from ``state0`` (1, len(STATE)) driven by the TORQUE controller with
+    ``torques`` (n_steps, 2): row k's (tau_R, tau_L) [N m] is held over [t_k, t_k + dt), through
+    the same per-sample step as every other path (saturation, RK4, metrics). Writes row 0 of the
+    :class:`RolloutOutput` ``out`` (its trajectory if ``out.traj`` has rows)."""
+    delay = 0
+    if imp is not None:
+        delay = int(imp.realism[0, REALISM.delay])
+    ms = new_member_state(state0, horizon.n_steps, delay)
+    traj = out.traj[0] if out.traj.shape[0] > 0 else np.empty((0, N_COLUMNS))
+    member = np.int64(0)
+    for k in range(horizon.n_steps + 1):
+        if k < horizon.n_steps:  # the last sample's torque is never applied
+            ms.ext_tau[0, WHEEL.right] = torques[k, WHEEL.right]
+            ms.ext_tau[0, WHEEL.left] = torques[k, WHEEL.left]
+        else:
+            ms.ext_tau[0, WHEEL.right] = 0.0
+            ms.ext_tau[0, WHEEL.left] = 0.0
+        ms.k0[0] = k
+        ms.k1[0] = k + 1
+        advance_member(m, member, ms, member, horizon, traj, imp)
+    _finish_member(ms, horizon, out, member)
+
+
+@jit
 def metrics_from_rows(rows, horizon, diverged, out):
     """The metrics of a recorded trajectory (rows in TRAJECTORY_COLUMNS order), through the same
     accumulators as the kernel."""

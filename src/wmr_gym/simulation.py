@@ -193,18 +193,26 @@ def simulate(
     torque_limit: float | None = None,
     dt: float = 1e-3,
     nominal: RobotParams | None = None,
+    torques: Any = None,
 ) -> Trajectory:
     """Run one closed loop over the scenario's horizon and keep its trajectory.
 
     Args:
         scenario: a scenario name (see ``wmr_gym.SCENARIOS``) or a Scenario.
-        controller: ``"backstepping"`` or ``"pid"``.
+        controller: ``"backstepping"`` or ``"pid"``, or ``"torque"`` to replay ``torques``
+            open loop (:func:`replay_torques`; ``gains`` and ``nominal`` are then unused).
         gains: a Gains record of that controller, a ``{name: value}`` dict, an array in the
             record's field order, or ``"paper"``.
         torque_limit: per-wheel saturation [N m]; None for none.
         dt: integration and control period [s]; the horizon must be a whole number of steps.
         nominal: the controller's model of the robot (default: the scenario's plant).
+        torques: for ``"torque"``, (n, 2) wheel torques (tau_R, tau_L) [N m], row k held over
+            [k dt, (k + 1) dt); the run lasts n dt instead of the scenario's duration.
     """
+    if controller == "torque":
+        return replay_torques(scenario, torques, torque_limit=torque_limit, dt=dt)
+    if torques is not None:
+        raise ValueError(f"torques are for controller 'torque', not {controller!r}")
     sc = get_scenario(scenario)
     record = resolve_gains(controller, gains)
     b = build_batch(
@@ -228,16 +236,63 @@ def simulate(
     )
 
 
-def run_batch(batch: Batch, *, trajectories: bool = False) -> kernel.RolloutOutput:
-    """Every member of ``batch`` over the whole horizon: metrics (B, N_METRICS), rows processed
-    and, if ``trajectories``, the rows (B, n_steps + 1, N_COLUMNS). A single member runs on one
-    thread (no thread start-up), a batch threaded over members."""
+def replay_torques(
+    scenario: str | Scenario,
+    torques: Any,
+    *,
+    torque_limit: float | None = None,
+    dt: float = 1e-3,
+) -> Trajectory:
+    """Drive the scenario's robot open loop with a torque sequence and keep its trajectory.
+
+    ``torques`` is (n, 2): row k's (tau_R, tau_L) [N m] is held over [k dt, (k + 1) dt), after
+    saturation at ``torque_limit`` [N m per wheel, None for none]; the run has n steps of ``dt``
+    [s] from the scenario's initial state, whatever its duration, through the kernel's step (the
+    same RK4 and metrics as :func:`simulate`).
+    """
+    tau = np.asarray(torques, dtype=float) if torques is not None else np.empty((0, 0))
+    if tau.ndim != 2 or tau.shape[1] != 2 or tau.shape[0] < 1:
+        raise ValueError(
+            f"torques must have shape (n, 2) with n >= 1 rows of (tau_R, tau_L), got "
+            f"{np.shape(torques) if torques is not None else None}"
+        )
+    if not np.all(np.isfinite(tau)):
+        k = int(np.argwhere(~np.isfinite(tau))[0, 0])
+        raise ValueError(f"torques must be finite; row {k} is {tau[k].tolist()}")
+    dt = validate_dt(dt)
+    sc = get_scenario(scenario)
+    sc = sc.with_options(duration=tau.shape[0] * dt)
+    b = build_batch([sc], "torque", np.zeros((1, 1)), torque_limit=torque_limit, dt=dt)
+    out = _outputs(b, trajectories=True)
+    kernel.replay_member(
+        b.members, b.state0, b.horizon, np.ascontiguousarray(tau), out, b.imperfections
+    )
+    return Trajectory(
+        scenario=sc.name,
+        controller="torque",
+        gains={},
+        dt=b.dt,
+        n_steps=b.n_steps,
+        diverged=bool(out.metrics[0, kernel.METRIC.diverged]),
+        data=out.traj[0, : out.samples[0]],
+        torque_limit=torque_limit,
+    )
+
+
+def _outputs(batch: Batch, *, trajectories: bool) -> kernel.RolloutOutput:
     rows = batch.n_steps + 1 if trajectories else 0
-    out = kernel.RolloutOutput(
+    return kernel.RolloutOutput(
         metrics=np.empty((batch.size, kernel.N_METRICS)),
         samples=np.zeros(batch.size, dtype=np.int64),
         traj=np.empty((batch.size if trajectories else 0, rows, kernel.N_COLUMNS)),
     )
+
+
+def run_batch(batch: Batch, *, trajectories: bool = False) -> kernel.RolloutOutput:
+    """Every member of ``batch`` over the whole horizon: metrics (B, N_METRICS), rows processed
+    and, if ``trajectories``, the rows (B, n_steps + 1, N_COLUMNS). A single member runs on one
+    thread (no thread start-up), a batch threaded over members."""
+    out = _outputs(batch, trajectories=trajectories)
     kernel.rollout_batch(batch.members, batch.state0, batch.horizon, out, batch.imperfections)
     return out
 
