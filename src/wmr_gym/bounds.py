@@ -1,0 +1,568 @@
+"""Optimal open-loop bounds: the least settling time and the least tuning cost that any controller
+could reach on a scenario under a per-wheel torque limit (needs CasADi: ``pip install
+"wmr-gym[bounds]"``).
+
+An open-loop torque sequence chosen knowing the whole future is at least as good as every causal
+controller (fixed gains, scheduled or learned) on the same robot, limit and start, so the optimum
+of each problem below bounds them all from below:
+
+- :func:`minimum_time`: the least T at which the robot can be inside the tracking band
+  (e_p <= 0.02 m and |e3| <= 0.02 rad, the tolerances of ``settling_time_tracking``), or, with
+  ``exact=True``, exactly on the reference with its velocities (v_r, omega_r);
+- :func:`minimum_cost`: the least tuning cost (:class:`~wmr_gym.cost.CostWeights`) over a window
+  [0, T_w]; the integrands are non-negative, so it bounds the cost over any longer horizon.
+
+Discretisation (direct multiple shooting): N intervals of length h, the torques held over each,
+the state at every node a decision variable, and one classical RK4 step per interval as the
+continuity constraint, written with the kernel's own rate functions (eq. 9 and the posture
+kinematics, :mod:`wmr_gym.dynamics`) and the kernel's RK4 combination. The cost problem uses
+h = dt / refine (the simulator's dt when ``refine`` = 1) and the kernel's sample rules: the
+trapezoid rule over node errors for the ITAE terms and the held torques for the energy, so its
+value is the kernel's cost of the same sequence. The time problems leave T free with h = T / N
+<= dt. IPOPT (bundled with CasADi) solves each problem from a closed-loop run of tuned gains; it
+returns a local optimum, which the replay through the kernel confirms as achieved and the
+comparison with the project's controllers checks as a bound.
+
+Every record carries a replay check: its torque sequence run through
+:func:`wmr_gym.simulate` in torque mode (the compiled kernel, not CasADi), with the difference of
+end states and of values.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .controllers import BacksteppingGains
+from .controllers.kinematic import frame_error
+from .cost import CostWeights, _running_cost
+from .dynamics import posture_rate, velocity_rate
+from .kernel import COLUMN, STATE, TRACKING_TOLERANCE_HEADING, TRACKING_TOLERANCE_POSITION
+from .params import COEF
+from .scenarios import Scenario, get_scenario
+from .simulation import Trajectory, replay_torques, simulate, validate_dt, validate_torque_limit
+from .validation import positive, whole_steps
+
+INSTALL_HINT = 'pip install "wmr-gym[bounds]"'
+
+# The closed loop every initial guess comes from: backstepping gains tuned by the main job on
+# paper-origin and paper-offset at 0.3 N m (results/latest/backstepping/best_gains.json). Only the
+# starting point depends on it: IPOPT moves from there to a local optimum.
+GUESS_CONTROLLER = "backstepping"
+GUESS_GAINS = BacksteppingGains(k1=4.578, k2=299.6, k3=1.678, k4=15.36, k5=173.9)
+
+BAND_MARGIN = 1e-6  # the band is tightened by this fraction so that the replay lands inside it
+EXACT_TOLERANCE = 1e-3  # m, rad, m/s, rad/s: where a closed loop counts as on the reference
+WINDOW_CHANGE = 0.01  # doubling the cost window may change the bound by at most this fraction
+MIN_WINDOW = 1.0  # s, the first cost window tried
+# bound_relax_factor 0: IPOPT otherwise relaxes every inequality by 1e-8, which lets P fall
+# below e_p by 1e-4 m through P^2 >= e1^2 + e2^2; METIS ordering (mumps_pivot_order 5) factors
+# the banded KKT systems several times faster than MUMPS's automatic choice here.
+IPOPT_OPTIONS = {
+    "tol": 1e-10,
+    "acceptable_tol": 1e-8,
+    "max_iter": 3000,
+    "print_level": 0,
+    "bound_relax_factor": 0.0,
+    "mumps_pivot_order": 5,
+    "sb": "yes",
+}
+# A refinement starts from a solution that is feasible on the finer grid: keep it where it is
+# (IPOPT otherwise pushes bang-bang torques 1 % off their bounds and loses it).
+WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "mu_init": 1e-6}
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError as exc:
+        raise ImportError(f"wmr_gym.bounds needs CasADi: {INSTALL_HINT}") from exc
+    return casadi
+
+
+@dataclass(frozen=True)
+class Replay:
+    """The bound's torque sequence run through the kernel (:func:`wmr_gym.simulate` in torque
+    mode): ``end_state`` is the largest difference between the optimiser's and the kernel's
+    final state (m, rad, m/s, rad/s); ``value`` for the cost is the relative difference of the
+    kernel's cost from the bound, and for a time how far the kernel's final state is outside
+    the target (m or rad, 0 inside the band); ``trajectory`` is the kernel's run."""
+
+    end_state: float
+    value: float
+    trajectory: Trajectory = field(repr=False)
+
+    def to_dict(self) -> dict:
+        return {"end_state": self.end_state, "value": self.value}
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One optimal open-loop bound.
+
+    Attributes:
+        kind: ``"minimum_time_band"``, ``"minimum_time_exact"`` or ``"minimum_cost"``.
+        scenario: the scenario's name; ``torque_limit`` [N m per wheel].
+        value: the bound: seconds for a time, cost units for the cost.
+        torques: (N + 1, 3) rows (t [s], tau_R [N m], tau_L [N m]): row i's torques are held
+            from its t to the next row's; the last row holds the final time and NaN torques.
+        residual: the replay check (:class:`Replay`).
+        intervals: N; ``step`` h [s]; ``window`` T_w [s] for the cost, None for a time.
+        convergence: the same problem on 2N intervals of h / 2: ``{"intervals", "value",
+            "relative_change"}``, and for the cost ``{"window_doubled", "value_doubled",
+            "window_change"}`` (the bound over 2 T_w).
+        seconds: wall time of the solves [s].
+    """
+
+    kind: str
+    scenario: str
+    torque_limit: float
+    value: float
+    torques: np.ndarray = field(repr=False)
+    residual: Replay
+    intervals: int
+    step: float
+    window: float | None
+    convergence: dict
+    seconds: float
+
+    def held_torques(self) -> np.ndarray:
+        """(N, 2) torques (tau_R, tau_L) [N m], one row per interval."""
+        return self.torques[:-1, 1:]
+
+
+# ------------------------------------------------------------------ the model, symbolically
+def _step_function(ca, coef: list[float]):
+    """One RK4 step x+ = F(x, u, h) of the plant (the kernel's :func:`~wmr_gym.kernel._rk4`
+    without realism), from the kernel's rate functions."""
+    x = ca.SX.sym("x", 5)
+    u = ca.SX.sym("u", 2)
+    h = ca.SX.sym("h")
+
+    def rate(s):
+        xd, yd, thd = posture_rate.py_func(  # eq. (5)
+            ca.cos(s[STATE.theta]),
+            ca.sin(s[STATE.theta]),
+            s[STATE.v],
+            s[STATE.omega],
+            coef[COEF.com_offset],
+        )
+        vd, wd = velocity_rate.py_func(s[STATE.v], s[STATE.omega], u[0], u[1], coef)  # eq. (9)
+        return ca.vertcat(xd, yd, thd, vd, wd)
+
+    k1 = rate(x)
+    k2 = rate(x + 0.5 * h * k1)
+    k3 = rate(x + 0.5 * h * k2)
+    k4 = rate(x + h * k3)
+    return ca.Function("rk4", [x, u, h], [x + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)])
+
+
+def _error_function(ca):
+    """(e1, e2, cos e3, sin e3) of a state x and a reference r = (x_r, y_r, cos theta_r,
+    sin theta_r), the kernel's robot-frame error."""
+    x = ca.SX.sym("x", 5)
+    r = ca.SX.sym("r", 4)
+    th = x[STATE.theta]
+    e = frame_error.py_func(
+        r[0] - x[STATE.x], r[1] - x[STATE.y], ca.cos(th), ca.sin(th), r[2], r[3]
+    )
+    return ca.Function("error", [x, r], [ca.vertcat(*e)])
+
+
+def _reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
+    """(len(t), 7) rows (x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot)."""
+    return np.atleast_2d(sc.reference(np.asarray(t, dtype=float)))
+
+
+def _frame_rows(ref: np.ndarray) -> np.ndarray:
+    """(4, n) columns (x_r, y_r, cos theta_r, sin theta_r) of reference rows."""
+    return np.vstack([ref[:, 0], ref[:, 1], np.cos(ref[:, 2]), np.sin(ref[:, 2])])
+
+
+# ------------------------------------------------------------------ guesses
+def _guess(sc: Scenario, torque_limit: float, dt: float, guess: tuple[str, Any] | None):
+    controller, gains = guess if guess is not None else (GUESS_CONTROLLER, GUESS_GAINS)
+    return simulate(sc, controller, gains, torque_limit=torque_limit, dt=dt)
+
+
+def _states(tr: Trajectory) -> np.ndarray:
+    return tr.data[:, [COLUMN.x, COLUMN.y, COLUMN.theta, COLUMN.v, COLUMN.omega]]
+
+
+def _torques(tr: Trajectory) -> np.ndarray:
+    return tr.data[:-1, [COLUMN.tau_r, COLUMN.tau_l]]
+
+
+def _refined(sc, torques, torque_limit, h, refine):
+    """States and torques of ``torques`` held over intervals h split ``refine`` ways, by the
+    kernel (so an exactly feasible guess for the finer grid)."""
+    tau = np.repeat(torques, refine, axis=0)
+    return _states(replay_torques(sc, tau, torque_limit=torque_limit, dt=h / refine)), tau
+
+
+# ------------------------------------------------------------------ solving
+def _solve(ca, w, lbw, ubw, w0, f, g, lbg, ubg, warm=False):
+    nlp = {"x": w, "f": f, "g": g}
+    options = {**IPOPT_OPTIONS, **(WARM_OPTIONS if warm else {})}
+    solver = ca.nlpsol("bound", "ipopt", nlp, {"ipopt": options, "print_time": False})
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    status = solver.stats()["return_status"]
+    if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        raise RuntimeError(f"IPOPT did not converge: {status}")
+    return np.asarray(sol["x"]).ravel()
+
+
+def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=False):
+    """Least cost over n intervals of h; returns (value, states (n+1, 5), torques (n, 2))."""
+    coef = sc.plant.coefficients().tolist()
+    step = _step_function(ca, coef).map(n)
+    err = _error_function(ca).map(n + 1)
+    t = h * np.arange(n + 1)
+    ref = _frame_rows(_reference(sc, t))
+    # one column per node, (x, y, theta, v, omega, tau_R, tau_L, P, Q): a banded KKT system.
+    # P >= e_p and Q >= |e3| (equal at the optimum); node 0's have no weight and no slack, and
+    # the last node's torques are never applied.
+    W = ca.MX.sym("W", 9, n + 1)
+    X, U, P, Q = W[:5, :], W[5:7, :-1], W[7, 1:], W[8, 1:]
+    E = err(X, ca.DM(ref))[:, 1:]
+    e3 = ca.atan2(E[3, :], E[2, :])
+    trap = np.full(n + 1, h)  # the kernel's trapezoid rule (record_sample)
+    trap[[0, -1]] = 0.5 * h
+    tw = (trap * t)[None, 1:]
+    itae_p = ca.mtimes(P, ca.DM(tw.T))
+    itae_h = ca.mtimes(Q, ca.DM(tw.T))
+    energy = h * ca.sumsqr(U)
+    J = _running_cost(weights.position, weights.heading, weights.energy, itae_p, itae_h, energy)
+    x_init = x_guess.T
+    e_guess = np.asarray(err(x_init, ref))[:, 1:]
+    p_guess = np.hypot(e_guess[0], e_guess[1])
+    q_guess = np.abs(np.arctan2(e_guess[3], e_guess[2]))
+    j_guess = float(
+        _running_cost(
+            weights.position,
+            weights.heading,
+            weights.energy,
+            float(tw[0] @ p_guess),
+            float(tw[0] @ q_guess),
+            h * float(np.sum(u_guess**2)),
+        )
+    )
+    scale = 1.0 / max(j_guess, 1e-12)
+    defects = step(X[:, :-1], U, ca.DM(np.full((1, n), h))) - X[:, 1:]
+    g = ca.vertcat(
+        ca.vec(defects),
+        ca.vec(P**2 - E[0, :] ** 2 - E[1, :] ** 2),
+        ca.vec(Q - e3),
+        ca.vec(Q + e3),
+    )
+    lbg = np.concatenate([np.zeros(5 * n), np.zeros(3 * n)])
+    ubg = np.concatenate([np.zeros(5 * n), np.full(3 * n, np.inf)])
+    w = ca.vec(W)
+    lb = np.full((9, n + 1), -np.inf)
+    ub = np.full((9, n + 1), np.inf)
+    lb[:5, 0] = ub[:5, 0] = sc.initial_state()
+    lb[5:7, :], ub[5:7, :] = -torque_limit, torque_limit
+    lb[5:7, -1] = ub[5:7, -1] = 0.0
+    lb[7:, :] = 0.0
+    lb[7:, 0] = ub[7:, 0] = 0.0
+    w0 = np.zeros((9, n + 1))
+    w0[:5] = x_init
+    w0[5:7, :-1] = u_guess.T
+    w0[7, 1:] = p_guess * 1.0001 + 1e-9
+    w0[8, 1:] = q_guess * 1.0001 + 1e-9
+    lbw, ubw, w0 = lb.ravel("F"), ub.ravel("F"), w0.ravel("F")
+    sol = _solve(ca, w, lbw, ubw, w0, scale * J, g, lbg, ubg, warm)
+    cols = sol.reshape((n + 1, 9))
+    X_opt, U_opt = cols[:, :5], cols[:-1, 5:7]
+    value = float(ca.Function("J", [w], [J])(sol))
+    return value, X_opt, U_opt
+
+
+def _terminal(ca, err, x_end, ref_row, delta, exact):
+    """Constraints (g, lbg, ubg) on the final state ``x_end`` against the reference at
+    T = T0 + delta, linearised about T0 (``ref_row`` = the reference state at T0): the line's
+    position and the velocities are linear in t, the heading advances at omega_r."""
+    x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = ref_row
+    th = th_r + w_r * delta
+    ref = ca.vertcat(
+        x_r + v_r * math.cos(th_r) * delta,
+        y_r + v_r * math.sin(th_r) * delta,
+        ca.cos(th),
+        ca.sin(th),
+    )
+    e1, e2, c3, s3 = ca.vertsplit(err(x_end, ref))
+    if exact:
+        g = ca.vertcat(
+            e1,
+            e2,
+            s3,
+            c3,
+            x_end[STATE.v] - (v_r + v_r_dot * delta),
+            x_end[STATE.omega] - (w_r + w_r_dot * delta),
+        )
+        return g, [0, 0, 0, 0, 0, 0], [0, 0, 0, np.inf, 0, 0]
+    tight = 1.0 - BAND_MARGIN
+    sh = math.sin(TRACKING_TOLERANCE_HEADING * tight)
+    g = ca.vertcat(e1**2 + e2**2, s3, c3)
+    return g, [0, -sh, 0], [(TRACKING_TOLERANCE_POSITION * tight) ** 2, sh, np.inf]
+
+
+def _target_miss(sc: Scenario, state: np.ndarray, t: float, exact: bool) -> float:
+    """How far ``state`` at time t [s] is outside the target: the band (0 inside), or for
+    ``exact`` the largest of |e1|, |e2|, |e3|, |v - v_r|, |omega - omega_r| (m, rad, m/s, rad/s)."""
+    x_r, y_r, th_r, v_r, w_r, _, _ = _reference(sc, [t])[0]
+    e1, e2, c3, s3 = frame_error.py_func(
+        x_r - state[0],
+        y_r - state[1],
+        math.cos(state[2]),
+        math.sin(state[2]),
+        math.cos(th_r),
+        math.sin(th_r),
+    )
+    e3 = math.atan2(s3, c3)
+    if exact:
+        return max(abs(e1), abs(e2), abs(e3), abs(state[3] - v_r), abs(state[4] - w_r))
+    return max(
+        math.hypot(e1, e2) - TRACKING_TOLERANCE_POSITION,
+        abs(e3) - TRACKING_TOLERANCE_HEADING,
+        0.0,
+    )
+
+
+def _time_problem(ca, sc, torque_limit, h_max, n, x_guess, u_guess, t_guess, exact, warm=False):
+    """Least T with n intervals of h = T / n <= h_max; returns (T, states, torques)."""
+    coef = sc.plant.coefficients().tolist()
+    step = _step_function(ca, coef).map(n)
+    err = _error_function(ca)
+    # one column per node, (x, y, theta, v, omega, tau_R, tau_L, h): h repeated on every node
+    # (h_k+1 = h_k) keeps the KKT system banded, where one shared T would couple every node.
+    W = ca.MX.sym("W", 8, n + 1)
+    X, U, H = W[:5, :], W[5:7, :-1], W[7, :]
+    t0 = t_guess
+    w0 = np.zeros((8, n + 1))
+    w0[:5] = x_guess.T
+    w0[5:7, :-1] = u_guess.T
+    w0[7] = t_guess / n
+    lb = np.full((8, n + 1), -np.inf)
+    ub = np.full((8, n + 1), np.inf)
+    lb[:5, 0] = ub[:5, 0] = sc.initial_state()
+    lb[5:7, :], ub[5:7, :] = -torque_limit, torque_limit
+    lb[5:7, -1] = ub[5:7, -1] = 0.0
+    lb[7], ub[7] = 1e-3 * h_max, h_max
+    for _ in range(8):  # re-linearise the reference at the new final time until it holds
+        ref_row = _reference(sc, [t0])[0]
+        T = n * H[0]
+        g_end, lo, hi = _terminal(ca, err, X[:, -1], ref_row, T - t0, exact)
+        g = ca.vertcat(ca.vec(step(X[:, :-1], U, H[:-1]) - X[:, 1:]), ca.vec(H[1:] - H[:-1]), g_end)
+        lbg = np.concatenate([np.zeros(6 * n), lo])
+        ubg = np.concatenate([np.zeros(6 * n), hi])
+        sol = _solve(
+            ca,
+            ca.vec(W),
+            lb.ravel("F"),
+            ub.ravel("F"),
+            w0.ravel("F"),
+            T / t_guess,
+            g,
+            lbg,
+            ubg,
+            warm,
+        )
+        cols = sol.reshape((n + 1, 8))
+        t_opt = n * cols[0, 7]
+        if abs(t_opt - t0) <= 1e-12 or _target_miss(sc, cols[-1, :5], t_opt, exact) <= 1e-9:
+            break
+        t0, w0 = t_opt, sol.reshape((n + 1, 8)).T
+    else:
+        raise RuntimeError("the final-time reference did not converge in 8 linearisations")
+    return float(t_opt), cols[:, :5], cols[:-1, 5:7]
+
+
+# ------------------------------------------------------------------ public API
+def _checked(scenario, torque_limit, dt):
+    sc = get_scenario(scenario)
+    if sc.realism.active:
+        raise ValueError("bounds are for the ideal model; the scenario has realism options on")
+    limit = validate_torque_limit(torque_limit)
+    if not math.isfinite(limit):
+        raise ValueError("a bound needs a finite torque_limit [N m per wheel]")
+    return sc, limit, validate_dt(dt)
+
+
+def _sequence(h: float, torques: np.ndarray) -> np.ndarray:
+    n = torques.shape[0]
+    out = np.full((n + 1, 3), np.nan)
+    out[:, 0] = h * np.arange(n + 1)
+    out[:-1, 1:] = torques
+    return out
+
+
+def _replay(sc, torques, limit, h, states, value_of):
+    tr = replay_torques(sc, torques, torque_limit=limit, dt=h)
+    if tr.diverged:
+        raise RuntimeError("the optimal torque sequence diverges in the kernel")
+    end = float(np.max(np.abs(_states(tr)[-1] - states[-1])))
+    return Replay(end_state=end, value=value_of(tr), trajectory=tr)
+
+
+def minimum_time(
+    scenario: str | Scenario,
+    torque_limit: float,
+    *,
+    exact: bool = False,
+    dt: float = 1e-3,
+    guess: tuple[str, Any] | None = None,
+) -> Bound:
+    """The least time [s] in which the robot, from the scenario's initial state and with wheel
+    torques within +/- ``torque_limit`` [N m], can be inside the tracking band (e_p <= 0.02 m,
+    |e3| <= 0.02 rad) or, with ``exact``, exactly on the reference with its velocities.
+
+    The time is free; the torques are held over N intervals of h = T / N <= ``dt`` [s], N the
+    samples the closed loop ``guess`` = (controller, gains) (default: :data:`GUESS_GAINS`) takes
+    to get there, which also gives the initial guess. ``convergence`` holds the same problem
+    on 2N intervals.
+    """
+    sc, limit, dt = _checked(scenario, torque_limit, dt)
+    ca = _casadi()
+    started = time.perf_counter()
+    loop = _guess(sc, limit, dt, guess)
+    n = _arrival(sc, loop, exact)
+    x, u = _states(loop)[: n + 1], _torques(loop)[:n]
+    value, states, torques = _time_problem(ca, sc, limit, dt, n, x, u, n * dt, exact)
+    x2, u2 = _refined(sc, torques, limit, value / n, 2)
+    value2, _, _ = _time_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, value, exact, True)
+    h = value / n
+    residual = _replay(
+        sc, torques, limit, h, states, lambda tr: _target_miss(sc, _states(tr)[-1], value, exact)
+    )
+    return Bound(
+        kind="minimum_time_exact" if exact else "minimum_time_band",
+        scenario=sc.name,
+        torque_limit=limit,
+        value=value,
+        torques=_sequence(h, torques),
+        residual=residual,
+        intervals=n,
+        step=h,
+        window=None,
+        convergence={
+            "intervals": 2 * n,
+            "value": value2,
+            "relative_change": abs(value2 - value) / value,
+        },
+        seconds=time.perf_counter() - started,
+    )
+
+
+def _arrival(sc: Scenario, loop: Trajectory, exact: bool) -> int:
+    """The first sample at which the closed loop ``loop`` is on target (band, or within
+    EXACT_TOLERANCE of the reference for ``exact``)."""
+    ref = _reference(sc, loop["t"])
+    ep = np.hypot(loop["e1"], loop["e2"])
+    eh = np.abs(loop["e3"])
+    if exact:
+        speed = np.maximum(np.abs(loop["v"] - ref[:, 3]), np.abs(loop["omega"] - ref[:, 4]))
+        hit = (ep <= EXACT_TOLERANCE) & (eh <= EXACT_TOLERANCE) & (speed <= EXACT_TOLERANCE)
+    else:
+        hit = (ep <= TRACKING_TOLERANCE_POSITION) & (eh <= TRACKING_TOLERANCE_HEADING)
+    hit[0] = False
+    if not hit.any():
+        raise RuntimeError(
+            f"the initial-guess closed loop never reaches the {'reference' if exact else 'band'}"
+            f" on {sc.name} within {sc.duration:g} s; pass another guess"
+        )
+    return int(np.argmax(hit))
+
+
+def minimum_cost(
+    scenario: str | Scenario,
+    torque_limit: float,
+    *,
+    window: float | None = None,
+    dt: float = 1e-3,
+    weights: CostWeights | None = None,
+    guess: tuple[str, Any] | None = None,
+) -> Bound:
+    """The least tuning cost (``weights``, default :class:`~wmr_gym.cost.CostWeights`) over
+    [0, ``window``] [s] of wheel torques within +/- ``torque_limit`` [N m], held over the
+    simulator's samples of ``dt`` [s] and scored by the kernel's rules.
+
+    ``window`` None chooses it: the first of 0.5 s, 1 s, 2 s, ... (from the guess's settling
+    time, at most the scenario's duration) for which doubling it changes the bound by less
+    than :data:`WINDOW_CHANGE`. ``convergence`` holds the bound over twice the window and on
+    2N intervals of dt / 2.
+    """
+    sc, limit, dt = _checked(scenario, torque_limit, dt)
+    w = CostWeights() if weights is None else weights
+    ca = _casadi()
+    started = time.perf_counter()
+    loop = _guess(sc, limit, dt, guess)
+
+    def solve(span):
+        n = round(span / dt)
+        return _cost_problem(ca, sc, limit, dt, n, _states(loop)[: n + 1], _torques(loop)[:n], w)
+
+    if window is None:
+        span = 0.5
+        settle = loop.metrics["settling_time_tracking"]
+        while span < settle and 2 * span <= sc.duration:
+            span *= 2
+        value, states, torques = solve(span)
+        while True:
+            doubled = solve(2 * span) if 2 * span <= sc.duration else None
+            if doubled is None or (doubled[0] - value) <= WINDOW_CHANGE * value:
+                break
+            span, (value, states, torques) = 2 * span, doubled
+    else:
+        span = dt * horizon_steps_within(window, dt, sc.duration)
+        value, states, torques = solve(span)
+        doubled = solve(2 * span) if 2 * span <= sc.duration else None
+    n = torques.shape[0]
+    x2, u2 = _refined(sc, torques, limit, dt, 2)
+    value2, _, _ = _cost_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, w, True)
+
+    def relative_gap(tr):
+        return abs(float(w.running(**_integrals(tr))) - value) / value
+
+    residual = _replay(sc, torques, limit, dt, states, relative_gap)
+    convergence = {
+        "intervals": 2 * n,
+        "value": value2,
+        "relative_change": abs(value2 - value) / value,
+    }
+    if doubled is not None:
+        convergence.update(
+            window_doubled=2 * span,
+            value_doubled=doubled[0],
+            window_change=(doubled[0] - value) / value,
+        )
+    return Bound(
+        kind="minimum_cost",
+        scenario=sc.name,
+        torque_limit=limit,
+        value=value,
+        torques=_sequence(dt, torques),
+        residual=residual,
+        intervals=n,
+        step=dt,
+        window=span,
+        convergence=convergence,
+        seconds=time.perf_counter() - started,
+    )
+
+
+def _integrals(tr: Trajectory) -> dict:
+    m = tr.metrics
+    return {k: m[k] for k in ("itae_position", "itae_heading", "energy")}
+
+
+def horizon_steps_within(window: float, dt: float, duration: float) -> int:
+    """Steps of ``dt`` in the cost window [s]: a whole number, the window at most ``duration``."""
+    positive("window", window, "s")
+    if window > duration:
+        raise ValueError(f"window {window!r} s is longer than the scenario's {duration:g} s")
+    return whole_steps("window", window, dt)
