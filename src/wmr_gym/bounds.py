@@ -184,7 +184,14 @@ def _frame_rows(ref: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ guesses
-def _guess(sc: Scenario, torque_limit: float, dt: float, guess: tuple[str, Any] | None):
+def _guess(sc: Scenario, torque_limit: float, dt: float, guess) -> Trajectory:
+    """The run an initial guess comes from: ``guess`` itself if it is a Trajectory (of the
+    scenario, at ``dt``), else the closed loop of ``guess`` = (controller, gains), by default
+    :data:`GUESS_GAINS`."""
+    if isinstance(guess, Trajectory):
+        if guess.scenario != sc.name or not math.isclose(guess.dt, dt):
+            raise ValueError(f"a guess trajectory must be of {sc.name} at dt = {dt!r} s")
+        return guess
     controller, gains = guess if guess is not None else (GUESS_CONTROLLER, GUESS_GAINS)
     return simulate(sc, controller, gains, torque_limit=torque_limit, dt=dt)
 
@@ -325,11 +332,13 @@ def _target_miss(sc: Scenario, state: np.ndarray, t: float, exact: bool) -> floa
     )
     e3 = math.atan2(s3, c3)
     if exact:
-        return max(abs(e1), abs(e2), abs(e3), abs(state[3] - v_r), abs(state[4] - w_r))
-    return max(
-        math.hypot(e1, e2) - TRACKING_TOLERANCE_POSITION,
-        abs(e3) - TRACKING_TOLERANCE_HEADING,
-        0.0,
+        return float(max(abs(e1), abs(e2), abs(e3), abs(state[3] - v_r), abs(state[4] - w_r)))
+    return float(
+        max(
+            math.hypot(e1, e2) - TRACKING_TOLERANCE_POSITION,
+            abs(e3) - TRACKING_TOLERANCE_HEADING,
+            0.0,
+        )
     )
 
 
@@ -422,9 +431,10 @@ def minimum_time(
     |e3| <= 0.02 rad) or, with ``exact``, exactly on the reference with its velocities.
 
     The time is free; the torques are held over N intervals of h = T / N <= ``dt`` [s], N the
-    samples the closed loop ``guess`` = (controller, gains) (default: :data:`GUESS_GAINS`) takes
-    to get there, which also gives the initial guess. ``convergence`` holds the same problem
-    on 2N intervals.
+    samples the run ``guess`` takes to get there, which also gives the initial guess: a
+    Trajectory of the scenario at ``dt`` (such as :func:`minimum_cost`'s replay, by far the
+    better start for ``exact``) or the closed loop of (controller, gains), by default
+    :data:`GUESS_GAINS`. ``convergence`` holds the same problem on 2N intervals.
     """
     sc, limit, dt = _checked(scenario, torque_limit, dt)
     ca = _casadi()
@@ -466,7 +476,7 @@ def _arrival(sc: Scenario, loop: Trajectory, exact: bool) -> int:
     eh = np.abs(loop["e3"])
     if exact:
         speed = np.maximum(np.abs(loop["v"] - ref[:, 3]), np.abs(loop["omega"] - ref[:, 4]))
-        hit = (ep <= EXACT_TOLERANCE) & (eh <= EXACT_TOLERANCE) & (speed <= EXACT_TOLERANCE)
+        hit = (ep <= EXACT_TOLERANCE) & (eh <= EXACT_TOLERANCE) & (speed <= 10 * EXACT_TOLERANCE)
     else:
         hit = (ep <= TRACKING_TOLERANCE_POSITION) & (eh <= TRACKING_TOLERANCE_HEADING)
     hit[0] = False

@@ -1,0 +1,207 @@
+"""``python -m tune bound``: the optimal open-loop bounds of a scenario (:mod:`wmr_gym.bounds`,
+needs CasADi), their replay residuals, and optionally the torque sequences and a figure.
+
+Each run also stores its JSON document in the cache ``results/bounds/`` (one file per scenario
+and torque limit, holding the settings it was computed with), which the main job reads for the
+ratios in its table: the main job never solves a bound itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+import wmr_gym
+
+from .args import positive_float
+from .errors import CliError
+from .paths import probe_folder
+from .report import new_figure, save_figure, write_csv, write_json
+from .settings import PAPER_TORQUE_LIMIT
+
+CACHE = Path("results") / "bounds"
+KINDS = ("minimum_time_band", "minimum_time_exact", "minimum_cost")
+UNAVAILABLE = (
+    'bound n/a: python -m tune bound --scenario {scenario} (pip install "wmr-gym[bounds]")'
+)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bound", help="optimal open-loop bounds (needs CasADi)")
+    p.add_argument("--scenario", required=True, choices=list(wmr_gym.SCENARIOS))
+    p.add_argument(
+        "--torque-limit",
+        type=positive_float("--torque-limit"),
+        default=PAPER_TORQUE_LIMIT,
+        metavar="NM",
+        help=f"per-wheel torque limit [N m] (default {PAPER_TORQUE_LIMIT})",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", metavar="DIR", help="write the torque sequences and a figure here")
+    p.set_defaults(func=run)
+
+
+def settings() -> dict:
+    """What a cached bound depends on besides (scenario, torque limit); needs no CasADi
+    (:mod:`wmr_gym.bounds` imports it only to solve)."""
+    from wmr_gym import bounds
+
+    return {
+        "dt": 1e-3,
+        "guess": {bounds.GUESS_CONTROLLER: bounds.GUESS_GAINS.to_dict()},
+        "weights": vars(wmr_gym.CostWeights()),
+        "window_change": bounds.WINDOW_CHANGE,
+        "band_margin": bounds.BAND_MARGIN,
+    }
+
+
+def cache_path(scenario: str, torque_limit: float, folder: Path = CACHE) -> Path:
+    return folder / f"{scenario}-{torque_limit:g}Nm.json"
+
+
+def cached(scenario: str, torque_limit: float, folder: Path = CACHE) -> dict | None:
+    """The cached document of (scenario, limit) if it exists, is valid and was computed with
+    today's :func:`settings`, else None. Needs no CasADi."""
+    path = cache_path(scenario, torque_limit, folder)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get("settings") != settings():
+        return None
+    if not all(isinstance(doc.get(k), (int, float)) for k in KINDS):
+        return None
+    return doc
+
+
+def _casadi_or_exit() -> None:
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        raise CliError('python -m tune bound needs CasADi: pip install "wmr-gym[bounds]"') from None
+
+
+def run(args: argparse.Namespace) -> int:
+    out = probe_folder("--out", args.out) if args.out is not None else None
+    probe_folder("the bound cache", CACHE)
+    _casadi_or_exit()
+    from wmr_gym import bounds
+
+    try:
+        cost = bounds.minimum_cost(args.scenario, args.torque_limit)
+        start = cost.residual.trajectory  # a far better start than a closed loop for the times
+        results = {
+            "minimum_time_band": bounds.minimum_time(args.scenario, args.torque_limit, guess=start),
+            "minimum_time_exact": bounds.minimum_time(
+                args.scenario, args.torque_limit, exact=True, guess=start
+            ),
+            "minimum_cost": cost,
+        }
+    except (RuntimeError, ValueError) as exc:
+        raise CliError(f"bound on {args.scenario}: {exc}") from None
+    doc = document(args.scenario, args.torque_limit, results)
+    if out is not None:
+        for kind, b in results.items():
+            write_csv(out / f"{kind}.csv", ("t", "tau_r", "tau_l"), _csv_rows(b.torques))
+        plot_bound(out / "bound.png", args.scenario, args.torque_limit, results["minimum_cost"])
+    write_json(cache_path(args.scenario, args.torque_limit), doc)
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        print(_text(doc, results))
+    return 0
+
+
+def document(scenario: str, torque_limit: float, results: dict) -> dict:
+    """The ``--json`` document (and cache entry) of three bounds."""
+    doc = {
+        "scenario": scenario,
+        "torque_limit": torque_limit,
+        **{kind: results[kind].value for kind in KINDS},
+        "window": results["minimum_cost"].window,
+        "residuals": {kind: results[kind].residual.to_dict() for kind in KINDS},
+        "convergence": {kind: results[kind].convergence for kind in KINDS},
+        "intervals": {kind: results[kind].intervals for kind in KINDS},
+        "seconds": {kind: results[kind].seconds for kind in KINDS},
+        "settings": settings(),
+    }
+    if not _finite(doc):
+        raise CliError(f"bound on {scenario}: a non-finite number in the result; nothing written")
+    return doc
+
+
+def _finite(value) -> bool:
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return all(_finite(v) for v in value)
+    if isinstance(value, float):
+        return math.isfinite(value)
+    return True
+
+
+def _csv_rows(torques: np.ndarray) -> list:
+    rows = [[float(t), float(r), float(ll)] for t, r, ll in torques[:-1]]
+    return [*rows, [float(torques[-1, 0]), "", ""]]
+
+
+def _text(doc: dict, results: dict) -> str:
+    lines = [f"bounds on {doc['scenario']} at {doc['torque_limit']:g} N m per wheel"]
+    units = {"minimum_time_band": "s", "minimum_time_exact": "s", "minimum_cost": "cost units"}
+    for kind in KINDS:
+        b = results[kind]
+        c = b.convergence
+        extra = f", window {b.window:g} s" if b.window is not None else ""
+        lines.append(
+            f"  {kind:20s} {b.value:.6g} {units[kind]} (N = {b.intervals}, h = {b.step:.3g} s"
+            f"{extra}; 2N: {c['value']:.6g}, change {c['relative_change']:.2g}; "
+            f"{b.seconds:.1f} s)"
+        )
+        lines.append(
+            f"  {'':20s} replay residual: end state {b.residual.end_state:.2g}, value "
+            f"{b.residual.value:.2g}"
+        )
+        if "window_change" in c:
+            lines.append(
+                f"  {'':20s} window doubled to {c['window_doubled']:g} s: "
+                f"{c['value_doubled']:.6g} (change {c['window_change']:.2g})"
+            )
+    return "\n".join(lines)
+
+
+def plot_bound(path: Path, scenario: str, torque_limit: float, bound) -> None:
+    """The minimum-cost trajectory beside the tuned (:data:`~wmr_gym.bounds.GUESS_GAINS`) and the
+    paper's backstepping gains over the bound's window: path and position error."""
+    from wmr_gym import bounds
+
+    sc = wmr_gym.get_scenario(scenario)
+    runs = [("optimal open loop (bound)", bound.residual.trajectory)]
+    for label, gains in (
+        ("tuned backstepping", bounds.GUESS_GAINS),
+        ("paper backstepping", "paper"),
+    ):
+        tr = wmr_gym.simulate(sc, "backstepping", gains, torque_limit=torque_limit)
+        runs.append((label, tr))
+    fig, (a, b) = new_figure((11, 4.5), ncols=2)
+    t_ref = np.linspace(0.0, bound.window, 200)
+    ref = sc.reference(t_ref)
+    a.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="reference")
+    for i, (label, tr) in enumerate(runs):
+        keep = tr["t"] <= bound.window + 1e-12
+        a.plot(tr["x"][keep], tr["y"][keep], f"C{i}", lw=1.2, label=label)
+        b.plot(tr["t"][keep], np.hypot(tr["e1"], tr["e2"])[keep], f"C{i}", lw=1.2, label=label)
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_aspect("equal", adjustable="datalim")
+    a.legend(fontsize=8)
+    b.set_xlabel("t [s]")
+    b.set_ylabel("position error e_p [m]")
+    b.set_yscale("symlog", linthresh=1e-3)
+    b.grid(True, alpha=0.3)
+    fig.suptitle(f"{scenario}, {torque_limit:g} N m: minimum cost over {bound.window:g} s")
+    fig.tight_layout()
+    save_figure(fig, path)
