@@ -243,3 +243,28 @@ def test_threaded_and_serial_rollout_builds_write_identical_outputs(record):
     diverged = serial.metrics[:, kernel.METRIC.diverged] == 1.0
     assert np.all(serial.samples[~diverged] == b.n_steps + 1)
     assert np.any(diverged) and np.all(serial.samples[diverged] < b.n_steps + 1)
+
+
+def test_replaying_a_closed_loops_torques_reproduces_it_bit_for_bit():
+    import wmr_gym
+
+    closed = wmr_gym.simulate("circle", "pid", "paper", torque_limit=0.3)
+    tau = np.column_stack([closed["tau_r"], closed["tau_l"]])[:-1]
+    replay = wmr_gym.simulate("circle", "torque", torques=tau, torque_limit=0.3)
+    state = [closed.columns.index(c) for c in ("x", "y", "theta", "v", "omega", "e1", "e2", "e3")]
+    np.testing.assert_array_equal(replay.data[:, state], closed.data[:, state])
+    for name in ("itae_position", "itae_heading", "energy", "peak_torque"):
+        assert replay.metrics[name] == closed.metrics[name]
+
+
+def test_torque_mode_needs_an_n_by_2_finite_sequence():
+    import pytest
+
+    import wmr_gym
+
+    with pytest.raises(ValueError, match=r"shape \(n, 2\)"):
+        wmr_gym.simulate("circle", "torque", torques=np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="row 1"):
+        wmr_gym.replay_torques("circle", [[0.0, 0.0], [math.nan, 0.0]])
+    with pytest.raises(ValueError, match="not 'pid'"):
+        wmr_gym.simulate("circle", "pid", "paper", torques=np.zeros((5, 2)))
