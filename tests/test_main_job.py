@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import main_job
+from tune import bound, main_job
 from wmr_gym.controllers import gains_class
 
 SCENARIOS = ("paper-origin", "paper-offset")
@@ -28,6 +28,10 @@ COLUMNS = {
     "energy [N^2 m^2 s]": ("energy", None),
     "cost": ("cost", None),
 }
+RATIOS = {
+    "track / bound": ("settling_time_tracking", "minimum_time_band"),
+    "cost / bound": ("cost", "minimum_cost"),
+}
 FOLDERS = {"tuned": "{}", "tuned on paper-origin": "{}-paper-origin"}
 
 
@@ -36,16 +40,19 @@ def cells(line: str) -> list[str]:
 
 
 def tables(block: str):
-    """(gains header, gains rows, metrics header, metrics rows, mean-cost line) of one section."""
+    """(gains header, gains rows, metrics header, metrics rows, mean-cost line, bound lines) of
+    one section."""
     gains_part, metrics_part = block.strip().split("\n\n")
     gains_lines = gains_part.splitlines()
-    *metric_lines, mean_line = metrics_part.splitlines()
+    lines = metrics_part.splitlines()
+    mean = next(i for i, line in enumerate(lines) if line.startswith("mean cost"))
     return (
         cells(gains_lines[0]),
         [cells(line) for line in gains_lines[2:]],
-        cells(metric_lines[0]),
-        [cells(line) for line in metric_lines[2:]],
-        mean_line,
+        cells(lines[0]),
+        [cells(line) for line in lines[2:mean]],
+        lines[mean],
+        lines[mean + 1 :],
     )
 
 
@@ -78,7 +85,10 @@ def test_main_job_table_matches_a_fresh_evaluation_of_the_gains_it_wrote(
     text = (out / "table.md").read_text()
     sections = dict(re.findall(r"## (\w+)\n\n```\n(.*?)```", text, re.S))
     assert set(sections) == {"backstepping", "pid"}
-    gains_header, gains_rows, metrics_header, metric_rows, mean_line = tables(sections[controller])
+    gains_header, gains_rows, metrics_header, metric_rows, mean_line, bound_lines = tables(
+        sections[controller]
+    )
+    cached = {sc: bound.cached(sc, TORQUE_LIMIT) for sc in SCENARIOS}
 
     cls = gains_class(controller)
     gains = {"hand-tuned": cls.paper()}
@@ -95,7 +105,7 @@ def test_main_job_table_matches_a_fresh_evaluation_of_the_gains_it_wrote(
             assert_printed(text_value, value, None)
 
     # the metrics table: every gain set on both scenarios, recomputed with simulate
-    assert metrics_header == ["gains", "scenario", *COLUMNS]
+    assert metrics_header == ["gains", "scenario", *COLUMNS, *RATIOS]
     assert [(row[0], row[1].split()[0]) for row in metric_rows] == [
         (label, sc) for label in gains for sc in SCENARIOS
     ]
@@ -108,8 +118,15 @@ def test_main_job_table_matches_a_fresh_evaluation_of_the_gains_it_wrote(
         metrics["cost"] = float(wmr_gym.cost_from_metrics(metrics))
         fresh[label, scenario] = metrics
         assert scenario_cell.endswith("(diverged)") == metrics["diverged"]
-        for text_value, (name, abs_tol) in zip(values, COLUMNS.values(), strict=True):
+        for text_value, (name, abs_tol) in zip(values, COLUMNS.values(), strict=False):
             assert_printed(text_value, metrics[name], abs_tol)
+        # each ratio to the cached bound (python -m tune bound), or "-" without one
+        for text_value, (name, kind) in zip(values[len(COLUMNS) :], RATIOS.values(), strict=True):
+            doc = cached[scenario]
+            if doc is None:
+                assert text_value == "-"
+            else:
+                assert float(text_value) == pytest.approx(metrics[name] / doc[kind], rel=5e-3)
         assert metrics["peak_torque"] <= TORQUE_LIMIT
 
     # the mean cost over both scenarios of each gain set
@@ -123,6 +140,14 @@ def test_main_job_table_matches_a_fresh_evaluation_of_the_gains_it_wrote(
             for name in ("itae_position", "itae_heading", "energy", "diverged")
         }
         assert_printed(text_value, float(wmr_gym.mean_cost(per_scenario)), None)
+
+    # one line per scenario: its bounds, or how to compute them
+    assert [line.split(":")[0].split()[0] for line in bound_lines] == list(SCENARIOS)
+    for sc, line in zip(SCENARIOS, bound_lines, strict=True):
+        if cached[sc] is None:
+            assert 'pip install "wmr-gym[bounds]"' in line and f"--scenario {sc}" in line
+        else:
+            assert f"{cached[sc]['minimum_cost']:.4g}" in line
 
 
 def test_main_job_prints_the_table_it_writes(main_job_output):

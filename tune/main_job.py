@@ -23,7 +23,7 @@ from pathlib import Path
 from wmr_gym.atomic import write_atomic_text
 from wmr_gym.controllers import gains_class
 
-from . import report
+from . import bound, report
 from .cli import INTERRUPTED_STATUS
 from .objective import Objective
 from .optimizers import default_popsize
@@ -65,6 +65,7 @@ def run_main_job(out: Path = OUT, progress: bool = True) -> int:
 def _run(out: Path, progress: bool) -> int:
     probe_folder("the main job's output folder", out)
     t0 = time.perf_counter()
+    bounds = {name: bound.cached(name, PAPER_TORQUE_LIMIT) for name in PAPER_SCENARIOS}
     sections = []
     for controller in CONTROLLERS:
         runs = [
@@ -90,11 +91,13 @@ def _run(out: Path, progress: bool) -> int:
         rows, costs = [], []
         for label, g in gains:
             ev = scoring.evaluate_gains(cls.from_dict(g).to_array()[None, :])
-            rows += [(label, n, m) for n, m in ev.scenario_metrics(0, PAPER_SCENARIOS).items()]
+            for name, m in ev.scenario_metrics(0, PAPER_SCENARIOS).items():
+                rows.append((label, name, {**m, **_ratios(m, bounds[name])}))
             costs.append(f"{label} {ev.cost[0]:.4g}")
         metrics = (
-            report.metrics_table(rows)
-            + f"\nmean cost over {' and '.join(PAPER_SCENARIOS)}: {', '.join(costs)}"
+            report.metrics_table(rows, RATIO_COLUMNS)
+            + f"\nmean cost over {' and '.join(PAPER_SCENARIOS)}: {', '.join(costs)}\n"
+            + _bound_lines(bounds)
         )
         sections.append((controller, report.gains_table(gains), metrics))
     wall = time.perf_counter() - t0
@@ -103,6 +106,39 @@ def _run(out: Path, progress: bool) -> int:
     write_atomic_text(out / "table.md", lambda f: f.write(_markdown(sections, wall)))
     print(f"written to {out}/")
     return 0
+
+
+# Each controller's settling time and cost over the optimal open-loop bound (1.0 is the limit).
+RATIO_COLUMNS = (
+    ("track_ratio", "track / bound", "{:.3g}"),
+    ("cost_ratio", "cost / bound", "{:.3g}"),
+)
+
+
+def _ratios(metrics: dict, doc: dict | None) -> dict:
+    if doc is None:
+        return {}
+    settle = metrics.get("settling_time_tracking")
+    return {
+        "track_ratio": None if settle is None else settle / doc["minimum_time_band"],
+        "cost_ratio": metrics["cost"] / doc["minimum_cost"],
+    }
+
+
+def _bound_lines(bounds: dict) -> str:
+    """One line per scenario: its cached bounds (``python -m tune bound``), or how to get them."""
+    lines = []
+    for name, doc in bounds.items():
+        if doc is None:
+            lines.append(f"{name}: " + bound.UNAVAILABLE.format(scenario=name))
+        else:
+            lines.append(
+                f"{name} bounds (results/bounds/, python -m tune bound): minimum time to the "
+                f"band {doc['minimum_time_band']:.4g} s, onto the reference "
+                f"{doc['minimum_time_exact']:.4g} s, minimum cost {doc['minimum_cost']:.4g} "
+                f"over {doc['window']:g} s"
+            )
+    return "\n".join(lines)
 
 
 def _heading(wall: float) -> str:

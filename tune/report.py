@@ -150,14 +150,16 @@ def non_dominated(points: np.ndarray) -> np.ndarray:
     return np.array(keep, dtype=int)
 
 
-def metrics_table(rows: Sequence[tuple[str, str, dict]]) -> str:
-    """A plain-text table of ``(label, scenario, {metric: value})`` rows (TABLE_METRICS columns;
-    a diverged run is marked, a value None, not finite, shows as ``-``)."""
-    header = ["gains", "scenario", *(h for _, h, _ in TABLE_METRICS)]
+def metrics_table(rows: Sequence[tuple[str, str, dict]], extra: Sequence[tuple] = ()) -> str:
+    """A plain-text table of ``(label, scenario, {metric: value})`` rows (TABLE_METRICS columns,
+    then the ``extra`` ones in the same (key, header, format) form; a diverged run is marked, a
+    value None, not finite or missing shows as ``-``)."""
+    columns = (*TABLE_METRICS, *extra)
+    header = ["gains", "scenario", *(h for _, h, _ in columns)]
     body = []
     for label, scenario, m in rows:
         cells = [label, scenario + (" (diverged)" if m.get("diverged") else "")]
-        cells += ["-" if m[key] is None else fmt.format(m[key]) for key, _, fmt in TABLE_METRICS]
+        cells += ["-" if m.get(key) is None else fmt.format(m[key]) for key, _, fmt in columns]
         body.append(cells)
     return text_table(header, body, left=2)
 
