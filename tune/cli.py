@@ -42,7 +42,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import bench_optimizers, evaluate, perf, reproduce, robustness, tune_command
+
+    from . import bench_optimizers, bound, evaluate, perf, reproduce, robustness, tune_command
     from .benchmark import command as benchmark
 
     parser = _Parser(
@@ -58,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
         tune_command,
         bench_optimizers,
         robustness,
+        bound,
         benchmark,
     ):
         module.add_parser(sub)
