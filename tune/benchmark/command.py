@@ -94,9 +94,12 @@ def findings(table_rows: Sequence[rows.Row], scores: dict) -> list[str]:
             (scores[r.key][origin].cost, r.label) for r in mine if scores[r.key][origin].cost
         )
         if ranked:
+            best = next(r for r in mine if r.label == ranked[0][1])
+            ratio = scores[best.key][origin].cost_ratio
+            against = "" if ratio is None else f", {ratio:.2f}x the bound (the goal: 1.5x)"
             notes.append(
                 f"{controller}: the lowest paper-origin cost at 0.3 N m is {ranked[0][0]:.4g} "
-                f"({ranked[0][1]}); the paper's gains cost "
+                f"({ranked[0][1]}{against}); the paper's gains cost "
                 f"{scores[f'{controller}-paper'][origin].cost:.4g}."
             )
     diverging = [
@@ -124,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         table_rows = rows.paper_rows() + rows.search_rows(sizes, runner)
+        table_rows += rows.origin_rows(sizes, runner)
         table_rows += rows.knee_rows(sizes, runner)
         robust, nominal = rows.robust_rows(sizes, runner)
         table_rows += robust
@@ -134,6 +138,12 @@ def run(args: argparse.Namespace) -> int:
         for row in table_rows
         if row.kind == "gains"
     }
+    bound, notes = rows.bound_row()
+    if bound is not None:
+        table_rows.append(bound)
+        scores[bound.key] = scoring.score_bound_row(bound)
+        for mine in scores.values():
+            scoring.with_ratios(mine, scores[bound.key])
     runs = {}
     for row in table_rows:
         if row.kind == "gains":
@@ -151,7 +161,9 @@ def run(args: argparse.Namespace) -> int:
         for quantity in figures.QUANTITIES:
             figures.plot_series(fig_dir / f"{scenario}_{quantity}.png", scenario, quantity, shown)
     candidates, designs = pareto_inputs(table_rows, scores)
-    figures.plot_pareto(fig_dir / "pareto.png", candidates, designs, None)
+    origin = scores.get("bound", {}).get(plan.LIMITED[0])
+    bound_time = None if origin is None else origin.metrics["settling_time_tracking"]
+    figures.plot_pareto(fig_dir / "pareto.png", candidates, designs, bound_time)
     figures.plot_convergence(fig_dir / "convergence.png", table_rows)
     figures.plot_mismatch(fig_dir / "mismatch.png", sweeps)
     tables.write_benchmark_csv(out / "benchmark.csv", table_rows, scores)
@@ -165,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
         wall=wall,
         quick=args.quick,
         command=command,
-        notes=findings(table_rows, scores),
+        notes=[*findings(table_rows, scores), *notes],
     )
     write_atomic_text(out / "benchmark.md", lambda f: f.write(text))
     print(f"wrote {out / 'benchmark.md'}, {out / 'benchmark.csv'} and {fig_dir}/ in {wall:.0f} s")

@@ -8,6 +8,7 @@ trajectory figures use the seed whose paper-scenario cost is the median one.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -140,6 +141,29 @@ def search_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
     return rows
 
 
+def origin_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
+    """Per controller, CMA-ES (seed 0) on paper-origin alone, as the main job's second search:
+    what a search gets when one scenario's cost is all it sees (the two-scenario mean is
+    dominated by paper-offset's, hundreds of times larger)."""
+    configs = [
+        dataclasses.replace(search_config(c, "cmaes", 0, sizes.budget), scenarios=("paper-origin",))
+        for c in plan.CONTROLLERS
+    ]
+    return [
+        Row(
+            f"{controller}-cmaes-origin",
+            f"{controller}, CMA-ES on paper-origin alone (seed 0)",
+            controller,
+            "gains",
+            (result.best_gains,),
+            budget=sizes.budget,
+            wall_s=_median_wall([result]),
+            optimizer="cmaes",
+        )
+        for controller, result in zip(plan.CONTROLLERS, run(configs), strict=True)
+    ]
+
+
 def knee_index(objectives: np.ndarray) -> int:
     """The knee of a two-objective front: the point farthest from the straight line through its
     two extremes, with each objective on a log scale normalised to [0, 1] over the front (the
@@ -208,3 +232,36 @@ def robust_rows(sizes: plan.Sizes, run: SearchRunner) -> tuple[list[Row], dict]:
         )
         nominal[controller] = results[n + k].best_gains
     return rows, nominal
+
+
+def bound_row() -> tuple[Row | None, list[str]]:
+    """The optimal open-loop bounds of the shape columns at 0.3 N m, read from the cache that
+    ``python -m tune bound`` fills (``results/bounds/``; solving needs CasADi, reading does not),
+    and a note for each column that has none."""
+    from ..bound import cached
+
+    docs, missing = {}, []
+    for scenario in plan.SHAPES:
+        doc = cached(scenario, PAPER_TORQUE_LIMIT)
+        if doc is None:
+            missing.append(
+                f"No bound is cached for {scenario} at {PAPER_TORQUE_LIMIT:g} N m, so its ratios "
+                f"are '-': `python -m tune bound --scenario {scenario}` computes it (needs "
+                '`pip install "wmr-gym[bounds]"`).'
+            )
+        else:
+            docs[scenario] = doc
+    if not docs:
+        return None, missing
+    seconds = [
+        sum(d["seconds"].values()) for d in docs.values() if isinstance(d.get("seconds"), dict)
+    ]
+    row = Row(
+        "bound",
+        "optimal open-loop bound (minimum time to the band; minimum cost)",
+        "bound",
+        "bound",
+        wall_s=float(np.median(seconds)) if seconds else None,
+        source=docs,
+    )
+    return row, missing

@@ -119,3 +119,20 @@ def with_ratios(scores: Mapping[plan.Column, Score], bounds: Mapping[plan.Column
             score.settling_ratio = settle / limit
         if score.cost is not None and bound.cost:
             score.cost_ratio = score.cost / bound.cost
+
+
+def score_bound_row(row: Row) -> dict:
+    """``{column: Score}`` of the bound row: the minimum time to the tracking band as its
+    tracking settling time, the minimum cost over the bound's window as its cost (the cost
+    integrands are non-negative, so this bounds every 20 s cost from below); the other metrics
+    are no figures of a bound."""
+    out = {}
+    for column in plan.LIMITED:
+        doc = row.source.get(column.scenario) if column.held_out_statistic is None else None
+        if doc is None:
+            continue
+        metrics = {m: None for m in METRIC_NAMES}
+        metrics["settling_time_tracking"] = float(doc["minimum_time_band"])
+        metrics["diverged"] = 0.0
+        out[column] = Score(metrics=metrics, cost=float(doc["minimum_cost"]))
+    return out

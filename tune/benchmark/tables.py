@@ -81,7 +81,7 @@ def _cost(score: Score | None) -> str:
 
 
 def _ratio(value: float | None) -> str:
-    return "-" if value is None else f"{value:.2f}x"
+    return "-" if value is None else f"{value:.3g}x"
 
 
 def _diverged(score: Score | None) -> str:
