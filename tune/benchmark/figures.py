@@ -139,8 +139,8 @@ def plot_convergence(path: str | os.PathLike, rows: Sequence[Row]) -> None:
     fig, axes = new_figure((10.0, 4.0), ncols=len(plan.CONTROLLERS))
     for ax, controller in zip(axes, plan.CONTROLLERS, strict=True):
         for row in rows:
-            if row.controller != controller or not row.histories:
-                continue
+            if row.key != f"{controller}-{row.optimizer}" or row.optimizer not in plan.OPTIMIZERS:
+                continue  # only the equal-budget, multi-seed search rows
             evals = np.array([h["evaluations"] for h in row.histories[0]])
             n = min(len(h) for h in row.histories)
             best = np.array([[h[i]["best_cost"] for i in range(n)] for h in row.histories])
