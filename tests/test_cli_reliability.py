@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import bench_optimizers, main_job, search, tune_command
+from tune import bench_optimizers, main_job, search, sweep, tune_command
 from tune.cli import main
 
 
@@ -169,7 +169,7 @@ def test_an_interrupted_benchmark_stops_and_writes_no_table(tmp_path, capsys, mo
             kw["should_stop"] = lambda state: True  # what the first SIGINT does
         return real(config, out, **kw)
 
-    monkeypatch.setattr(bench_optimizers, "run_search", interrupted_second_run)
+    monkeypatch.setattr(sweep, "run_search", interrupted_second_run)
     out = tmp_path / "b.md"
     args = ["bench-optimizers", "--controller", "pid", "--optimizers", "random", "--seeds", "3",
             "--budget", "40", "--scenario", "paper-origin", "--out", str(out)]  # fmt: skip

@@ -1,5 +1,8 @@
 """``python -m tune bench-optimizers``: every optimiser at the same budget over several seeds, the
-median best cost reported against random search (the floor every optimiser must beat)."""
+median best cost reported against random search (the floor every optimiser must beat).
+
+The benchmark is a sweep (:mod:`tune.sweep`) of controllers x optimisers x seeds, so it runs on any
+executor; an interrupted search stops the whole benchmark, which then writes no table."""
 
 from __future__ import annotations
 
@@ -8,7 +11,6 @@ import json
 import os
 import shlex
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +22,12 @@ from wmr_gym.controllers import CONTROLLERS, gains_class
 from . import report
 from .args import add_torque_limit_option
 from .errors import CliError
+from .executors import Executor, add_executor_option, check_executor_available, open_executor
 from .optimizers import OPTIMIZERS, default_popsize
 from .paths import probe_file
-from .search import run_search
-from .settings import MAX_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
+from .settings import MAX_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT
+from .sweep import run_sweep
+from .sweep_spec import Cell, cell_config
 
 DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
 MAX_SEEDS = 100  # runs per optimiser and controller
@@ -58,7 +62,34 @@ def add_parser(sub) -> None:
     add_torque_limit_option(p, PAPER_TORQUE_LIMIT)
     p.add_argument("--out", default=os.fspath(DEFAULT_OUT), help="Markdown report to write")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_executor_option(p)
     p.set_defaults(func=run)
+
+
+def bench_cells(
+    controllers: list[str],
+    optimizers: list[str],
+    seeds: int,
+    budget: int,
+    scenarios: tuple[str, ...],
+    torque_limit: float | None,
+) -> list[Cell]:
+    """The benchmark as a sweep: controllers x optimizers x seeds 0..seeds-1, each optimiser at
+    its default population size, from the paper's gains."""
+    cells = []
+    for controller in controllers:
+        for name in optimizers:
+            for seed in range(seeds):
+                params = {
+                    "controller": controller,
+                    "optimizer": name,
+                    "scenarios": "+".join(scenarios),
+                    "torque_limit": torque_limit,
+                    "budget": budget,
+                    "seed": seed,
+                }
+                cells.append(Cell(params, cell_config(params)))
+    return cells
 
 
 def compare(
@@ -68,42 +99,31 @@ def compare(
     budget: int,
     scenarios: tuple[str, ...],
     torque_limit: float | None,
+    executor: Executor | None = None,
 ) -> dict:
     """``{controller: {optimizer: {"costs": [per seed], "median": ..., "seconds": ...}}}``, plus
-    ``{controller: {"hand-tuned": {"cost": ...}}}``: the paper's gains under the same settings."""
+    ``{controller: {"hand-tuned": {"cost": ...}}}``: the paper's gains under the same settings.
+    ``seconds`` adds up the searches' wall times on their workers."""
+
+    def report_cell(cell: Cell, record: dict) -> None:
+        p = cell.params
+        print(
+            f"{p['controller']} {p['optimizer']} seed {p['seed']}: "
+            f"best cost {record['best_cost']:.4g}",
+            file=sys.stderr,
+        )
+
+    cells = bench_cells(controllers, optimizers, seeds, budget, scenarios, torque_limit)
+    records = run_sweep(cells, executor, None, progress=False, on_record=report_cell)
     out: dict = {}
-    for controller in controllers:
-        cls = gains_class(controller)
-        out[controller] = {}
-        for name in optimizers:
-            costs, t0 = [], time.perf_counter()
-            for seed in range(seeds):
-                config = SearchConfig(
-                    controller=controller,
-                    optimizer=name,
-                    scenarios=scenarios,
-                    torque_limit=torque_limit,
-                    budget=budget,
-                    popsize=default_popsize(name, len(cls.names())),
-                    seed=seed,
-                    start=cls.paper().to_dict(),
-                )
-                result = run_search(config, None, progress=False)
-                if result.status == "interrupted":
-                    # A cut-short run is no result at the budget: stop the whole benchmark.
-                    raise KeyboardInterrupt
-                costs.append(result.state.best_cost)
-                hand_tuned = result.summary["hand_tuned"]["metrics"]["cost"]
-                print(
-                    f"{controller} {name} seed {seed}: best cost {costs[-1]:.4g}",
-                    file=sys.stderr,
-                )
-            out[controller][name] = {
-                "costs": costs,
-                "median": float(np.median(costs)),
-                "seconds": time.perf_counter() - t0,
-            }
-        out[controller]["hand-tuned"] = {"cost": hand_tuned}
+    for cell, record in zip(cells, records, strict=True):
+        by_opt = out.setdefault(cell.params["controller"], {})
+        entry = by_opt.setdefault(cell.params["optimizer"], {"costs": [], "seconds": 0.0})
+        entry["costs"].append(record["best_cost"])
+        entry["seconds"] += record["seconds"]
+        entry["median"] = float(np.median(entry["costs"]))
+    for cell, record in zip(cells, records, strict=True):
+        out[cell.params["controller"]]["hand-tuned"] = {"cost": record["hand_tuned_cost"]}
     return out
 
 
@@ -169,11 +189,13 @@ def run(args: argparse.Namespace) -> int:
                     f"--budget {args.budget} is below one generation of {name} "
                     f"({default_popsize(name, n)} evaluations)"
                 )
+    check_executor_available(args.executor)
     out = probe_file("--out", args.out)
     scenarios = tuple(dict.fromkeys(args.scenario or PAPER_SCENARIOS))
-    results = compare(
-        controllers, optimizers, args.seeds, args.budget, scenarios, args.torque_limit
-    )
+    with open_executor(args.executor) as executor:
+        results = compare(
+            controllers, optimizers, args.seeds, args.budget, scenarios, args.torque_limit, executor
+        )
     settings = {
         "command": "python -m tune " + shlex.join(sys.argv[1:]),
         "budget": args.budget,

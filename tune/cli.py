@@ -40,7 +40,15 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import bench_optimizers, evaluate, perf, reproduce, robustness, tune_command
+    from . import (
+        bench_optimizers,
+        evaluate,
+        perf,
+        reproduce,
+        robustness,
+        sweep_command,
+        tune_command,
+    )
 
     parser = _Parser(
         prog="python -m tune",
@@ -48,7 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
         "With no command, runs the main job (see README).",
     )
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    for module in (evaluate, perf, reproduce, tune_command, bench_optimizers, robustness):
+    for module in (
+        evaluate,
+        perf,
+        reproduce,
+        tune_command,
+        sweep_command,
+        bench_optimizers,
+        robustness,
+    ):
         module.add_parser(sub)
     return parser
 

@@ -15,8 +15,9 @@ except that a candidate diverging on any scenario costs more than every one that
 term: the limit is part of the plant.
 
 All candidates of a population and all scenarios go through one batched
-:func:`wmr_gym.rollout_many` call; :meth:`Objective.__call__` (a batch in, costs out) is the one
-function an executor would fan out.
+:func:`wmr_gym.rollout_many` call, made by the objective's executor (:mod:`tune.executors`): the
+function itself in this process by default, or the same batch split into chunks on a Dask or Ray
+cluster, with bit-identical results. :meth:`Objective.__call__` is a batch in, costs out.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ import wmr_gym
 from wmr_gym import CostWeights, cost_from_metrics
 from wmr_gym.controllers import Gains, gains_class
 from wmr_gym.cost import parse_risk, risk_cost
+
+from .executors import Executor, LocalExecutor
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,7 @@ class Objective:
         dt: integration and control period [s].
         risk: how the per-scenario costs aggregate (:func:`wmr_gym.cost.risk_cost`): ``"mean"``
             or ``"cvar:A"``, the mean of the worst fraction A.
+        executor: where the batched rollouts run (default: this process).
     """
 
     def __init__(
@@ -114,7 +118,9 @@ class Objective:
         weights: CostWeights | None = None,
         dt: float = 1e-3,
         risk: str = "mean",
+        executor: Executor | None = None,
     ) -> None:
+        self.executor = executor if executor is not None else LocalExecutor()
         self.cls = gains_class(controller)
         parse_risk(risk)
         self.risk = risk
@@ -175,7 +181,7 @@ class Objective:
     def evaluate_gains(self, gains: Any) -> Evaluation:
         """Score (P, k) full gain arrays with one batched rollout over every scenario."""
         g = np.atleast_2d(np.asarray(gains, dtype=float))
-        metrics = wmr_gym.rollout_many(
+        metrics = self.executor.rollout_many(
             self.scenarios, self.controller, g, torque_limit=self.torque_limit, dt=self.dt
         )
         scenario_cost = cost_from_metrics(metrics, self.weights)

@@ -29,6 +29,7 @@ from wmr_gym.controllers import gains_class
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .cli import raise_interrupt
+from .executors import Executor
 from .lock import folder_lock
 from .objective import Objective
 from .outputs import summary_document, write_outputs
@@ -98,6 +99,7 @@ def run_search(
     progress: bool = True,
     should_stop: Callable[[SearchState], bool] | None = None,
     state: SearchState | None = None,
+    executor: Executor | None = None,
 ) -> SearchResult:
     """Run (or resume) a search; write its checkpoint every generation and its outputs at the end.
 
@@ -111,12 +113,14 @@ def run_search(
             does (status ``"interrupted"``).
         state: a state already loaded with :func:`tune.checkpoint.load_checkpoint` (otherwise a
             resumed search loads it once it holds the folder's lock).
+        executor: where each generation's batched rollout runs (:mod:`tune.executors`; default
+            this process); the result is the same on every executor.
     """
     if out is None:
-        return _run(config, None, resume, progress, should_stop, state)
+        return _run(config, None, resume, progress, should_stop, state, executor)
     Path(out).mkdir(parents=True, exist_ok=True)
     with folder_lock(out):
-        return _run(config, out, resume, progress, should_stop, state)
+        return _run(config, out, resume, progress, should_stop, state, executor)
 
 
 def _run(
@@ -126,8 +130,9 @@ def _run(
     progress: bool,
     should_stop: Callable[[SearchState], bool] | None,
     state: SearchState | None,
+    executor: Executor | None,
 ) -> SearchResult:
-    objective = config.objective()
+    objective = config.objective(executor)
     if state is None:
         state = load_checkpoint(out, config) if resume else new_state(config, objective)
     paper = gains_class(config.controller).paper()

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 from wmr_gym import CostWeights, ScenarioSet
 from wmr_gym.controllers import gains_class
 
+from .executors import Executor
 from .objective import Objective
 from .optimizers import SIGMA0
 
@@ -79,7 +80,8 @@ class SearchConfig:
             return self.scenarios
         return tuple(ScenarioSet(self.scenario_set, "train", self.set_seed).draw(self.variants))
 
-    def objective(self) -> Objective:
+    def objective(self, executor: Executor | None = None) -> Objective:
+        """The search's objective; its batched rollouts run on ``executor`` (default: here)."""
         return Objective(
             self.controller,
             self.tasks(),
@@ -89,6 +91,7 @@ class SearchConfig:
             weights=self.weights,
             dt=self.dt,
             risk=self.risk,
+            executor=executor,
         )
 
     def settings(self) -> dict:

@@ -29,6 +29,7 @@ from .args import add_torque_limit_option
 from .checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
 from .cli import INTERRUPTED_STATUS
 from .errors import CliError
+from .executors import add_executor_option, check_executor_available, open_executor
 from .gains_io import resolve_gains_arg
 from .optimizers import OPTIMIZERS, default_popsize, min_popsize
 from .outputs import print_result
@@ -127,6 +128,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object (summary and timing)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_option(p)
     p.set_defaults(func=run)
 
 
@@ -233,16 +235,27 @@ def run(args: argparse.Namespace) -> int:
                 f"--out {os.fspath(folder)!r} holds the checkpoint of an earlier search; continue "
                 "it with --resume or discard it with --overwrite"
             )
+    check_executor_available(args.executor)
     if args.resume:
         load_checkpoint(out, config)  # refused now, before anything is written
     probe_folder("--out", out)
-    result = run_search(config, out, resume=args.resume, progress=not args.no_progress)
+    with open_executor(args.executor) as executor:
+        return _run(args, config, out, nominal_gains, executor)
+
+
+def _run(args, config: SearchConfig, out: Path, nominal_gains: dict | None, executor) -> int:
+    progress = not args.no_progress
+    result = run_search(config, out, resume=args.resume, progress=progress, executor=executor)
     if config.scenario_set is not None and result.status == "complete":
         if nominal_gains is None:
             nominal_dir = out / "nominal"
             resume = args.resume and (nominal_dir / CHECKPOINT).exists()
             nominal = run_search(
-                nominal_config(config), nominal_dir, resume=resume, progress=not args.no_progress
+                nominal_config(config),
+                nominal_dir,
+                resume=resume,
+                progress=progress,
+                executor=executor,
             )
             if nominal.status != "complete":
                 return INTERRUPTED_STATUS
