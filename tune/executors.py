@@ -48,6 +48,10 @@ class LocalExecutor:
     name = "local"
     workers = 1
 
+    @property
+    def worker_pids(self) -> list[int]:
+        return [os.getpid()]
+
     def rollout_many(self, scenarios: Sequence, controller: str, gains: Any, **options) -> dict:
         return wmr_gym.rollout_many(scenarios, controller, gains, **options)
 
@@ -96,6 +100,7 @@ class _Distributed:
 
     name = ""
     workers = 1
+    worker_pids: list[int] = []
     chunks: int | None = None
 
     def map(self, fn: Callable, items: Sequence) -> list:
@@ -189,7 +194,7 @@ class DaskExecutor(_Distributed):
             self.client = Client(address, set_as_default=False)
         try:
             self.workers = max(1, sum(self.client.nthreads().values()))
-            self.client.run(warm_up)  # every worker, once
+            self.worker_pids = sorted(self.client.run(warm_up).values())  # every worker, once
         except BaseException:
             self.close()
             raise
@@ -245,14 +250,16 @@ class RayExecutor(_Distributed):
                 "logging_level": logging.ERROR,
                 "configure_logging": True,
             }
-            if address is None:
+            if address is None:  # a new instance, never one that happens to run here already
+                address = "local"
                 options["num_cpus"] = num_cpus or os.cpu_count() or 1
                 options["runtime_env"] = {"env_vars": dict(WORKER_ENV)}
             with _sigint_ignored():
                 ray.init(address=address, **options)
         try:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
-            ray.get([self._task(warm_up).remote() for _ in range(self.workers)])
+            pids = ray.get([self._task(warm_up).remote() for _ in range(self.workers)])
+            self.worker_pids = sorted(set(pids))
         except BaseException:
             self.close()
             raise

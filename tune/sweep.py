@@ -49,6 +49,7 @@ def run_cell(config: SearchConfig) -> dict:
         "generations": result.state.generation,
         "evaluations": result.state.evaluations,
         "seconds": time.perf_counter() - t0,
+        "pid": os.getpid(),  # of the worker that ran it
         "summary": result.summary,
         "history": result.state.history,
     }
