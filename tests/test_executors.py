@@ -25,10 +25,8 @@ SWEEP = {"controller": ["backstepping", "pid"], "optimizer": ["cmaes", "random"]
 
 @pytest.fixture(scope="session")
 def dask_executor():
-    distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, dashboard_address=None, env=dict(executors.WORKER_ENV)
-    )
+    pytest.importorskip("distributed")
+    cluster = executors.local_cluster(2)
     executor = executors.DaskExecutor(cluster.scheduler_address)
     yield executor
     executor.close()
@@ -155,3 +153,41 @@ def refresh_worker_pids(executor) -> None:
 
         task = executor._task(executors.warm_up)
         executor.worker_pids = sorted(set(ray.get([task.remote() for _ in range(4)])))
+
+
+@pytest.mark.parametrize("engine, module", [("dask", "distributed"), ("ray", "ray")])
+def test_ctrl_c_at_the_terminal_stops_the_sweep_with_130_one_line_and_no_process_left(
+    tmp_path, engine, module
+):
+    """SIGINT to the whole process group, as Ctrl-C at a terminal sends it: the command closes
+    its cluster, keeps the finished cells, writes no sweep.csv and says only ``interrupted``."""
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip(module)
+    spec = tmp_path / "grid.toml"
+    spec.write_text('controller = "pid"\noptimizer = "random"\nseed = [0, 1, 2, 3, 4, 5, 6, 7]\n'
+                    'scenarios = "paper-origin"\nbudget = 300\n')  # fmt: skip
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "tune", "sweep", str(spec), "--executor", engine,
+               "--out", str(out), "--no-progress"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, env=env)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not list((out / sweep.CELLS).glob("*.json")) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert (proc.returncode, stdout, stderr) == (130, "", "interrupted\n")
+    assert 1 <= len(sweep.finished_cells(out)) < 8 and not (out / "sweep.csv").exists()
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        pytest.fail("processes of the cluster outlived the command")

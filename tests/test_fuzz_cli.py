@@ -41,9 +41,9 @@ OPTIONS = {
                  "--save-trajectory", "--json"],
     "tune": ["--controller", "--optimizer", "--scenario", "--torque-limit", "--budget",
              "--popsize", "--seed", "--freeze", "--start", "--out", "--resume", "--overwrite",
-             "--json", "--no-progress"],
+             "--json", "--no-progress", "--executor"],
     "bench-optimizers": ["--controller", "--optimizers", "--seeds", "--budget", "--scenario",
-                         "--torque-limit", "--out", "--json"],
+                         "--torque-limit", "--out", "--json", "--executor"],
     "perf": ["--json", "--repeats"],
     "reproduce": ["--out"],
 }  # fmt: skip

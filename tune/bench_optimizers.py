@@ -27,7 +27,7 @@ from .optimizers import OPTIMIZERS, default_popsize
 from .paths import probe_file
 from .settings import MAX_BUDGET, PAPER_SCENARIOS, PAPER_TORQUE_LIMIT
 from .sweep import run_sweep
-from .sweep_spec import Cell, cell_config
+from .sweep_spec import Cell, expand
 
 DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
 MAX_SEEDS = 100  # runs per optimiser and controller
@@ -66,30 +66,24 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def bench_cells(
+def bench_spec(
     controllers: list[str],
     optimizers: list[str],
     seeds: int,
     budget: int,
     scenarios: tuple[str, ...],
     torque_limit: float | None,
-) -> list[Cell]:
-    """The benchmark as a sweep: controllers x optimizers x seeds 0..seeds-1, each optimiser at
-    its default population size, from the paper's gains."""
-    cells = []
-    for controller in controllers:
-        for name in optimizers:
-            for seed in range(seeds):
-                params = {
-                    "controller": controller,
-                    "optimizer": name,
-                    "scenarios": "+".join(scenarios),
-                    "torque_limit": torque_limit,
-                    "budget": budget,
-                    "seed": seed,
-                }
-                cells.append(Cell(params, cell_config(params)))
-    return cells
+) -> dict:
+    """The benchmark as a sweep spec (:mod:`tune.sweep_spec`): controllers x optimizers x seeds
+    0..seeds-1, each optimiser at its default population size, from the paper's gains."""
+    return {
+        "controller": list(controllers),
+        "optimizer": list(optimizers),
+        "seed": list(range(seeds)),
+        "scenarios": "+".join(scenarios),
+        "torque_limit": "none" if torque_limit is None else torque_limit,
+        "budget": budget,
+    }
 
 
 def compare(
@@ -113,7 +107,7 @@ def compare(
             file=sys.stderr,
         )
 
-    cells = bench_cells(controllers, optimizers, seeds, budget, scenarios, torque_limit)
+    cells = expand(bench_spec(controllers, optimizers, seeds, budget, scenarios, torque_limit))
     records = run_sweep(cells, executor, None, progress=False, on_record=report_cell)
     out: dict = {}
     for cell, record in zip(cells, records, strict=True):
@@ -170,7 +164,7 @@ def markdown(results: dict, settings: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     controllers = list(dict.fromkeys(args.controller or sorted(CONTROLLERS)))
-    optimizers = [n.strip() for n in args.optimizers.split(",") if n.strip()]
+    optimizers = list(dict.fromkeys(n.strip() for n in args.optimizers.split(",") if n.strip()))
     unknown = [n for n in optimizers if n not in OPTIMIZERS]
     if unknown or not optimizers:
         raise CliError(

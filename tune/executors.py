@@ -38,8 +38,7 @@ from .errors import CliError
 EXECUTORS = ("local", "dask", "ray")
 MIN_CHUNK_RUNS = 64  # (candidate, scenario) runs per chunk below which a batch is not split
 TASK_RETRIES = 3  # times a task whose worker died runs again
-# Each worker of a cluster we start runs one kernel thread, and logs only what is critical.
-WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "DASK_LOGGING__DISTRIBUTED": "critical"}
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1"}  # one kernel thread per worker of a cluster we start
 
 
 class LocalExecutor:
@@ -136,19 +135,18 @@ class _Distributed:
 def _sigint_ignored() -> Iterator[None]:
     """SIGINT ignored while the engine starts its processes, which inherit that: Ctrl-C at the
     terminal reaches the whole process group, and only this process should act on it (by
-    closing the cluster), not every worker with a traceback of its own."""
-    if signal.getsignal(signal.SIGINT) is None:  # not set from Python: leave it
-        yield
-        return
+    closing the cluster), not every worker with a traceback of its own. (Blocking the signal
+    instead would keep a Ctrl-C of the start-up for later, but Dask's workers unblock it.) A
+    Ctrl-C during the few seconds of start-up is therefore lost."""
     try:
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except ValueError:  # not the main thread
+    except ValueError:  # not the main thread: signals are the main thread's business
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
 
 
 def _quiet_loggers(names: Sequence[str], level: int = logging.CRITICAL) -> None:
@@ -156,6 +154,25 @@ def _quiet_loggers(names: Sequence[str], level: int = logging.CRITICAL) -> None:
     only this tool's own lines."""
     for name in names:
         logging.getLogger(name).setLevel(level)
+
+
+def local_cluster(n_workers: int):
+    """A ``dask.distributed.LocalCluster`` of ``n_workers`` processes with one task thread and one
+    kernel thread each, no dashboard, and workers (restarted ones too) that log only what is
+    critical: the chatter of a cancelled task when a sweep stops is not for the user."""
+    import dask
+    from dask.distributed import LocalCluster
+
+    # Set before the worker process starts, so that it holds when distributed is imported there.
+    quiet = {"distributed.nanny.pre-spawn-environ.DASK_LOGGING__DISTRIBUTED": "critical"}
+    with dask.config.set(quiet):
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            env=dict(WORKER_ENV),
+        )
 
 
 class DaskExecutor(_Distributed):
@@ -175,7 +192,7 @@ class DaskExecutor(_Distributed):
     ) -> None:
         try:
             import dask  # noqa: F401
-            from dask.distributed import Client, LocalCluster
+            from dask.distributed import Client
         except ImportError:
             raise missing_extra("dask") from None
         _quiet_loggers(["distributed", "tornado", "asyncio"])
@@ -183,13 +200,7 @@ class DaskExecutor(_Distributed):
         self._cluster = None
         with _sigint_ignored():
             if address is None:
-                self._cluster = LocalCluster(
-                    n_workers=n_workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                    env=dict(WORKER_ENV),
-                )
+                self._cluster = local_cluster(n_workers or os.cpu_count() or 1)
                 address = self._cluster.scheduler_address
             self.client = Client(address, set_as_default=False)
         try:

@@ -48,6 +48,12 @@ def add_parser(sub) -> None:
     p = sub.add_parser("perf", help="measure kernel (and env) throughput")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--repeats", type=int, default=5, help="timed repeats, best kept (default 5)")
+    p.add_argument(
+        "--executors",
+        action="store_true",
+        help="instead: the Dask and Ray executors' overhead and a 24-cell sweep against local "
+        "(needs the dask and ray extras; several minutes per repeat)",
+    )
     p.set_defaults(func=run)
 
 
@@ -56,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         from .errors import CliError
 
         raise CliError(f"--repeats must be in 1..{MAX_REPEATS}, got {args.repeats}")
+    if args.executors:
+        return _run_executors(args)
     result = measure_kernel(args.repeats)
     result["envs"] = measure_envs(args.repeats)
     if args.json:
@@ -70,4 +78,19 @@ def run(args: argparse.Namespace) -> int:
     )
     for line in format_envs(result["envs"]):
         print(line)
+    return 0
+
+
+def _run_executors(args: argparse.Namespace) -> int:
+    from .executors import check_executor_available
+    from .perf_executors import format_lines, measure
+
+    check_executor_available("dask")
+    check_executor_available("ray")
+    result = measure(args.repeats)
+    if args.json:
+        print(json.dumps(result, allow_nan=False))
+    else:
+        for line in format_lines(result):
+            print(line)
     return 0

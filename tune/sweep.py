@@ -137,12 +137,15 @@ def csv_rows(cells: Sequence[Cell], records: Sequence[dict]) -> tuple[list[str],
     header = [*axes, *RESULT_COLUMNS, "best_gains"]
     rows = []
     for cell, record in zip(cells, records, strict=True):
-        values = [
-            "none" if cell.params.get(k, "") is None else cell.params.get(k, "") for k in axes
-        ]
+        values = [_text(cell.params.get(k, "")) for k in axes]
         results = [record[c] for c in RESULT_COLUMNS]
         rows.append([*values, *results, json.dumps(record["best_gains"], sort_keys=True)])
     return header, rows
+
+
+def _text(value) -> str:
+    """An axis value as the spec writes it (shortest float repr, ``none`` for no torque limit)."""
+    return "none" if value is None else str(value)
 
 
 def group_over_seeds(cells: Sequence[Cell], records: Sequence[dict]) -> list[tuple[dict, list]]:
@@ -165,7 +168,7 @@ def markdown(cells: Sequence[Cell], records: Sequence[dict], command: str) -> st
         "",
         f"Command: `{command}`",
         "",
-        "Fixed: " + ", ".join(f"{k} {'none' if v is None else v}" for k, v in fixed.items()) + ".",
+        "Fixed: " + ", ".join(f"{k} {_text(v)}" for k, v in fixed.items()) + ".",
         "Best cost of each search (the shared tuning cost, wmr_gym.cost; lower is better): the "
         "median over seeds, with the min and max; `hand-tuned` is the paper's gains' cost under "
         "the same settings; time is the median wall time of one search on its worker.",
@@ -176,7 +179,7 @@ def markdown(cells: Sequence[Cell], records: Sequence[dict], command: str) -> st
         costs = [r["best_cost"] for r in recs]
         rows.append(
             [
-                *[str(params.get(k)) for k in varying],
+                *[_text(params.get(k)) for k in varying],
                 str(len(recs)),
                 f"{statistics.median(costs):.4g}",
                 f"{min(costs):.4g}",
