@@ -25,6 +25,7 @@ import contextlib
 import logging
 import os
 import signal
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -165,7 +166,16 @@ def local_cluster(n_workers: int):
 
     # Set before the worker process starts, so that it holds when distributed is imported there.
     quiet = {"distributed.nanny.pre-spawn-environ.DASK_LOGGING__DISTRIBUTED": "critical"}
-    with dask.config.set(quiet):
+    # multiprocessing's resource tracker (a process of its own, started with this environment)
+    # warns of the cluster's semaphore when a Ctrl-C ends the command without finalisation.
+    tracker = "ignore:resource_tracker:UserWarning"
+    if tracker not in os.environ.get("PYTHONWARNINGS", ""):
+        os.environ["PYTHONWARNINGS"] = ",".join(
+            w for w in (os.environ.get("PYTHONWARNINGS"), tracker) if w
+        )
+    with dask.config.set(quiet), warnings.catch_warnings():
+        # The scheduler's HTTP server moves to a free port if another cluster holds 8787.
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
         return LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
