@@ -42,8 +42,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-
-    from . import bench_optimizers, bound, evaluate, perf, reproduce, robustness, tune_command
+    from . import (
+        bench_optimizers,
+        bound,
+        evaluate,
+        perf,
+        reproduce,
+        robustness,
+        sweep_command,
+        tune_command,
+    )
     from .benchmark import command as benchmark
 
     parser = _Parser(
@@ -57,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
         perf,
         reproduce,
         tune_command,
+        sweep_command,
         bench_optimizers,
         robustness,
         bound,
