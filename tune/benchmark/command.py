@@ -16,13 +16,15 @@ import wmr_gym
 from wmr_gym.atomic import write_atomic_text
 from wmr_gym.controllers import gains_class
 
-from ..cli import INTERRUPTED_STATUS
 from ..errors import CliError
+from ..executors import add_executor_option, check_executor_available, open_executor
+from ..lock import folder_lock
 from ..paths import probe_folder
 from ..settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT
 from . import figures, plan, rows, scoring, tables
 
 FIGURES = Path("figures") / "benchmark"
+SEARCHES = Path("benchmark")  # the searches' records, SEARCHES/cells/*.json (--resume)
 
 
 def add_parser(sub) -> None:
@@ -38,7 +40,13 @@ def add_parser(sub) -> None:
         default=None,
         help="output folder (default: results, or results/quick with --quick)",
     )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="take the searches already finished in OUT/benchmark/cells/ instead of rerunning them",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_executor_option(p)
     p.set_defaults(func=run)
 
 
@@ -122,17 +130,24 @@ def run(args: argparse.Namespace) -> int:
         else Path("results") / ("quick" if args.quick else "")
     )
     probe_folder("--out", out / FIGURES, shown=str(out))
+    check_executor_available(args.executor)
     sizes = plan.sizes(args.quick)
-    runner = rows.local_runner(progress=not args.no_progress)
+    progress = not args.no_progress
     t0 = time.perf_counter()
-    try:
-        table_rows = rows.paper_rows() + rows.search_rows(sizes, runner)
-        table_rows += rows.origin_rows(sizes, runner)
-        table_rows += rows.knee_rows(sizes, runner)
-        robust, nominal = rows.robust_rows(sizes, runner)
-        table_rows += robust
-    except rows.Interrupted:
-        return INTERRUPTED_STATUS
+    with folder_lock(out):
+        with open_executor(args.executor) as executor:
+            runner = rows.sweep_runner(
+                executor, out / SEARCHES, resume=args.resume, progress=progress
+            )
+            table_rows = rows.paper_rows() + rows.search_rows(sizes, runner)
+            table_rows += rows.origin_rows(sizes, runner)
+            table_rows += rows.knee_rows(sizes, executor, progress)
+            robust, nominal = rows.robust_rows(sizes, runner)
+            table_rows += robust
+        return _report(args, out, sizes, table_rows, robust, nominal, t0)
+
+
+def _report(args, out, sizes, table_rows, robust, nominal, t0) -> int:
     scores = {
         row.key: scoring.score_gains_row(row, columns_of(row), sizes.held_out)
         for row in table_rows

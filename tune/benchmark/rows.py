@@ -8,9 +8,9 @@ trajectory figures use the seed whose paper-scenario cost is the median one.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,18 +18,15 @@ import numpy as np
 import wmr_gym
 from wmr_gym.controllers import gains_class
 
-from ..optimizers import default_popsize
-from ..robust import nominal_config
-from ..robustness import robust_config
-from ..settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
-from ..state import SearchResult
+from ..executors import Executor
+from ..robustness import RISK as ROBUST_RISK
+from ..search import run_search
+from ..settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT
+from ..sweep import run_sweep
+from ..sweep_spec import Cell, expand
 from . import plan
 
 OPTIMIZER_NAMES = {"cmaes": "CMA-ES", "ga": "GA", "random": "random search", "nsga2": "NSGA-II"}
-
-
-class Interrupted(Exception):
-    """A search of the benchmark was interrupted: the benchmark stops and writes nothing."""
 
 
 @dataclass
@@ -64,22 +61,19 @@ class Row:
     extra: dict = field(default_factory=dict)
 
 
-SearchRunner = Callable[[Sequence[SearchConfig]], list[SearchResult]]
+SearchRunner = Callable[[Sequence[Cell]], list[dict]]
 
 
-def local_runner(progress: bool) -> SearchRunner:
-    """Run the searches one after another in this process (each one batched rollout per
-    generation, threaded over the cores)."""
-    from ..search import run_search
+def sweep_runner(
+    executor: Executor, records_out: Path | None, *, resume: bool, progress: bool
+) -> SearchRunner:
+    """Run searches as the cells of a sweep (:func:`tune.sweep.run_sweep`) on ``executor``, each
+    finished one written to ``records_out/cells/`` at once; with ``resume`` the cells already there are
+    taken instead of run again (a search is deterministic given its settings). Each record has
+    ``best_gains``, ``history`` and ``seconds``; an interrupt raises KeyboardInterrupt."""
 
-    def run(configs: Sequence[SearchConfig]) -> list[SearchResult]:
-        results = []
-        for config in configs:
-            result = run_search(config, None, progress=progress)
-            if result.status != "complete":
-                raise Interrupted
-            results.append(result)
-        return results
+    def run(cells: Sequence[Cell]) -> list[dict]:
+        return run_sweep(cells, executor, records_out, resume=resume, progress=progress)
 
     return run
 
@@ -98,69 +92,68 @@ def paper_rows() -> list[Row]:
     ]  # fmt: skip
 
 
-def search_config(controller: str, optimizer: str, seed: int, budget: int) -> SearchConfig:
-    """A search of the main job's kind: both paper scenarios, 0.3 N m, from the paper's gains."""
-    cls = gains_class(controller)
-    return SearchConfig(
-        controller=controller,
-        optimizer=optimizer,
-        scenarios=PAPER_SCENARIOS,
-        torque_limit=PAPER_TORQUE_LIMIT,
-        budget=budget,
-        popsize=default_popsize(optimizer, len(cls.names())),
-        seed=seed,
-        start=cls.paper().to_dict(),
-    )
+def _median_wall(records: Sequence[dict]) -> float:
+    return float(np.median([r["seconds"] for r in records]))
 
 
-def _median_wall(results: Sequence[SearchResult]) -> float:
-    return float(np.median([r.timing["search_s"] for r in results]))
+def _paper_searches(controllers, optimizers, seeds, budget, scenarios=PAPER_SCENARIOS) -> dict:
+    """A sweep spec of searches of the main job's kind: 0.3 N m, from the paper's gains, each
+    optimiser at its default population size."""
+    return {
+        "controller": list(controllers),
+        "optimizer": list(optimizers),
+        "seed": list(seeds),
+        "scenarios": "+".join(scenarios),
+        "torque_limit": PAPER_TORQUE_LIMIT,
+        "budget": budget,
+    }
 
 
 def search_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
-    """Per controller and optimiser, ``sizes.seeds`` searches at ``sizes.budget`` evaluations."""
-    cells = [(c, o) for c in plan.CONTROLLERS for o in plan.OPTIMIZERS]
-    configs = [search_config(c, o, s, sizes.budget) for c, o in cells for s in range(sizes.seeds)]
-    results = run(configs)
-    rows = []
-    for k, (controller, optimizer) in enumerate(cells):
-        mine = results[k * sizes.seeds : (k + 1) * sizes.seeds]
-        rows.append(
-            Row(
-                f"{controller}-{optimizer}",
-                f"{controller}, {OPTIMIZER_NAMES[optimizer]} (median of {sizes.seeds} seeds)",
-                controller,
-                "gains",
-                tuple(r.best_gains for r in mine),
-                budget=sizes.budget,
-                wall_s=_median_wall(mine),
-                histories=tuple(r.state.history for r in mine),
-                optimizer=optimizer,
-            )
+    """Per controller and optimiser, ``sizes.seeds`` searches at ``sizes.budget`` evaluations on
+    the mean cost over both paper scenarios."""
+    cells = expand(
+        _paper_searches(plan.CONTROLLERS, plan.OPTIMIZERS, range(sizes.seeds), sizes.budget)
+    )
+    records = run(cells)
+    grouped: dict[tuple[str, str], list[dict]] = {}
+    for cell, record in zip(cells, records, strict=True):
+        grouped.setdefault((cell.params["controller"], cell.params["optimizer"]), []).append(record)
+    return [
+        Row(
+            f"{controller}-{optimizer}",
+            f"{controller}, {OPTIMIZER_NAMES[optimizer]} (median of {sizes.seeds} seeds)",
+            controller,
+            "gains",
+            tuple(r["best_gains"] for r in mine),
+            budget=sizes.budget,
+            wall_s=_median_wall(mine),
+            histories=tuple(r["history"] for r in mine),
+            optimizer=optimizer,
         )
-    return rows
+        for (controller, optimizer), mine in grouped.items()
+    ]
 
 
 def origin_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
     """Per controller, CMA-ES (seed 0) on paper-origin alone, as the main job's second search:
     what a search gets when one scenario's cost is all it sees (the two-scenario mean is
     dominated by paper-offset's, hundreds of times larger)."""
-    configs = [
-        dataclasses.replace(search_config(c, "cmaes", 0, sizes.budget), scenarios=("paper-origin",))
-        for c in plan.CONTROLLERS
-    ]
+    cells = expand(
+        _paper_searches(plan.CONTROLLERS, ["cmaes"], [0], sizes.budget, ("paper-origin",))
+    )
     return [
         Row(
-            f"{controller}-cmaes-origin",
-            f"{controller}, CMA-ES on paper-origin alone (seed 0)",
-            controller,
+            f"{cell.params['controller']}-cmaes-origin",
+            f"{cell.params['controller']}, CMA-ES on paper-origin alone (seed 0)",
+            cell.params["controller"],
             "gains",
-            (result.best_gains,),
+            (record["best_gains"],),
             budget=sizes.budget,
-            wall_s=_median_wall([result]),
+            wall_s=_median_wall([record]),
             optimizer="cmaes",
         )
-        for controller, result in zip(plan.CONTROLLERS, run(configs), strict=True)
+        for cell, record in zip(cells, run(cells), strict=True)
     ]
 
 
@@ -180,13 +173,18 @@ def knee_index(objectives: np.ndarray) -> int:
     return int(np.argmax(distance))
 
 
-def knee_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
-    """Per controller, one NSGA-II search (seed 0): the knee of its (tracking, energy) front."""
+def knee_rows(sizes: plan.Sizes, executor: Executor, progress: bool) -> list[Row]:
+    """Per controller, one NSGA-II search (seed 0): the knee of its (tracking, energy) front.
+    These run here, not as sweep cells: the knee needs the search's whole archive."""
     from ..report import non_dominated
 
-    configs = [search_config(c, "nsga2", 0, sizes.nsga2_budget) for c in plan.CONTROLLERS]
+    cells = expand(_paper_searches(plan.CONTROLLERS, ["nsga2"], [0], sizes.nsga2_budget))
     rows = []
-    for controller, result in zip(plan.CONTROLLERS, run(configs), strict=True):
+    for cell in cells:
+        controller = cell.params["controller"]
+        result = run_search(cell.config, None, progress=progress, executor=executor)
+        if result.status != "complete":
+            raise KeyboardInterrupt
         archive = result.state.archive
         front = non_dominated(archive["objectives"])
         pick = front[knee_index(archive["objectives"][front])]
@@ -199,7 +197,7 @@ def knee_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
                 "gains",
                 (dict(zip(names, map(float, archive["gains"][pick]), strict=True)),),
                 budget=sizes.nsga2_budget,
-                wall_s=_median_wall([result]),
+                wall_s=float(result.timing["search_s"]),
                 optimizer="nsga2",
                 extra={"archive": archive},
             )
@@ -209,29 +207,40 @@ def knee_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
 
 def robust_rows(sizes: plan.Sizes, run: SearchRunner) -> tuple[list[Row], dict]:
     """Per controller, CMA-ES on the CVaR over realistic training variants (as ``python -m tune
-    robustness``), and the same search without imperfections (the nominal gains of the mismatch
-    figure). Returns the robust rows and ``{controller: nominal gains}``."""
-    robust = [robust_config(c, sizes.robust) for c in plan.CONTROLLERS]
-    results = run([*robust, *(nominal_config(c) for c in robust)])
-    n = len(plan.CONTROLLERS)
-    rows, nominal = [], {}
-    for k, controller in enumerate(plan.CONTROLLERS):
-        config, result = robust[k], results[k]
-        rows.append(
-            Row(
-                f"{controller}-robust",
-                f"{controller}, robust-tuned (CMA-ES, {config.risk} over {config.variants} "
-                "realistic variants)",
-                controller,
-                "gains",
-                (result.best_gains,),
-                budget=config.budget,
-                wall_s=_median_wall([result]),
-                optimizer="cmaes",
-            )
+    robustness``), and the same search on the same tasks without imperfections (the nominal
+    gains of the mismatch figure). Returns the robust rows and ``{controller: nominal gains}``."""
+    common = {
+        "controller": list(plan.CONTROLLERS),
+        "optimizer": "cmaes",
+        "seed": 0,
+        "variants": sizes.robust["variants"],
+        "set_seed": plan.SET_SEED,
+        "torque_limit": PAPER_TORQUE_LIMIT,
+        "budget": sizes.robust["budget"],
+    }
+    robust = expand({**common, "scenario_set": plan.REALISTIC, "risk": ROBUST_RISK})
+    nominal = expand({**common, "scenario_set": "nominal", "risk": "mean"})
+    records = run([*robust, *nominal])
+    n = len(robust)
+    rows = [
+        Row(
+            f"{cell.params['controller']}-robust",
+            f"{cell.params['controller']}, robust-tuned (CMA-ES, {ROBUST_RISK} over "
+            f"{cell.params['variants']} realistic variants)",
+            cell.params["controller"],
+            "gains",
+            (record["best_gains"],),
+            budget=cell.params["budget"],
+            wall_s=_median_wall([record]),
+            optimizer="cmaes",
         )
-        nominal[controller] = results[n + k].best_gains
-    return rows, nominal
+        for cell, record in zip(robust, records[:n], strict=True)
+    ]
+    gains = {
+        cell.params["controller"]: r["best_gains"]
+        for cell, r in zip(nominal, records[n:], strict=True)
+    }
+    return rows, gains
 
 
 def bound_row() -> tuple[Row | None, list[str]]:
