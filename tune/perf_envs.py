@@ -3,7 +3,10 @@
 In one process: the time per ``step`` of ``gymnasium.make("wmr_gym/WMRTorque-v0")`` (10 physics
 steps inside) against ``gymnasium.make("CartPole-v1")``, both with their default wrappers, and the
 env-steps per second of the native vector env at 256 envs (each env-step is 10 physics steps).
-Targets (README): WMRTorque step <= 1.0x a CartPole step; vector env >= 1e6 env-steps/s.
+With the ``rl`` extra, also the env-steps per second of SB3's ``DummyVecEnv`` over 8
+``gym.make`` copies of WMRTorque-v0 and of :class:`wmr_gym.sb3.WMRVecEnv` with 8 envs.
+Targets (README): WMRTorque step <= 1.0x a CartPole step; vector env >= 1e6 env-steps/s;
+WMRVecEnv >= 5x DummyVecEnv.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ TORQUE_ID = "wmr_gym/WMRTorque-v0"
 STEP_RATIO_TARGET = 1.0
 VECTOR_TARGET = 1e6  # env-steps/s
 VECTOR_ENVS = 256
+SB3_ENVS = 8
+SB3_RATIO_TARGET = 5.0
 
 
 def _seconds_per_step(env, action, steps: int) -> float:
@@ -75,6 +80,49 @@ def measure_envs(repeats: int = 5) -> dict:
         "vector_env_steps_per_s": env_steps,
         "vector_physics_steps_per_s": env_steps * physics_per_step,
         "vector_target_env_steps_per_s": VECTOR_TARGET,
+        "sb3": measure_sb3(repeats),
+    }
+
+
+def _seconds_per_vec_step(vec, actions, steps: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        vec.step(actions)  # both autoreset
+    return (time.perf_counter() - t0) / steps
+
+
+def measure_sb3(repeats: int = 5) -> dict | None:
+    """Env-steps/s of ``DummyVecEnv`` over 8 ``gym.make`` copies of WMRTorque-v0 and of
+    ``WMRVecEnv(8)`` (interleaved rounds, best of ``repeats`` after a warm-up round), or None
+    without stable-baselines3."""
+    try:
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from wmr_gym.sb3 import WMRVecEnv
+    except ImportError:
+        return None
+    dummy = DummyVecEnv([lambda: gym.make(TORQUE_ID) for _ in range(SB3_ENVS)])
+    batch = WMRVecEnv(SB3_ENVS)
+    actions = np.zeros((SB3_ENVS, 2), dtype=np.float32)
+    steps = 1000
+    best = {"dummy": float("inf"), "batch": float("inf")}
+    for vec in (dummy, batch):
+        vec.seed(0)
+        vec.reset()
+    for round_ in range(repeats + 1):  # round 0 warms up
+        for name, vec in (("dummy", dummy), ("batch", batch)):
+            t = _seconds_per_vec_step(vec, actions, steps)
+            if round_:
+                best[name] = min(best[name], t)
+    dummy.close()
+    batch.close()
+    rates = {name: SB3_ENVS / t for name, t in best.items()}
+    return {
+        "num_envs": SB3_ENVS,
+        "dummy_vec_env_steps_per_s": rates["dummy"],
+        "wmr_vec_env_steps_per_s": rates["batch"],
+        "ratio": rates["batch"] / rates["dummy"],
+        "ratio_target": SB3_RATIO_TARGET,
     }
 
 
@@ -86,7 +134,7 @@ def format_envs(result: dict) -> list[str]:
 
     ratio = result["step_ratio"]
     rate = result["vector_env_steps_per_s"]
-    return [
+    lines = [
         f"env step through gymnasium.make ({result['physics_steps_per_env_step']} physics steps "
         "inside WMRTorque):",
         f"  CartPole-v1          {result['cartpole_step_us']:8.2f} us/step",
@@ -98,3 +146,16 @@ def format_envs(result: dict) -> list[str]:
         f"(target >= {result['vector_target_env_steps_per_s'] / 1e6:g} M env-steps/s: "
         f"{verdict(rate >= result['vector_target_env_steps_per_s'])})",
     ]
+    sb3 = result.get("sb3")
+    if sb3 is None:
+        lines.append('SB3 VecEnvs: skipped (pip install "wmr-gym[rl]")')
+    else:
+        ratio = sb3["ratio"]
+        lines += [
+            f"SB3 VecEnvs, {sb3['num_envs']} envs of WMRTorque (autoreset):",
+            f"  DummyVecEnv(gym.make) {sb3['dummy_vec_env_steps_per_s'] / 1e3:8.1f} k env-steps/s",
+            f"  wmr_gym.sb3.WMRVecEnv {sb3['wmr_vec_env_steps_per_s'] / 1e3:8.1f} k env-steps/s "
+            f"({ratio:.2f}x; target >= {sb3['ratio_target']:g}x: "
+            f"{verdict(ratio >= sb3['ratio_target'])})",
+        ]
+    return lines

@@ -237,20 +237,7 @@ class WMRVectorEnv(VectorEnv):
         active = ~restart
         if any_restart:
             r.check_actions(actions, active)  # before any restart draws from the generators
-            members = np.flatnonzero(restart)
-            if self.scenario_set is not None:
-                for i in members:
-                    r.set_member(i, draw_variant(self.scenario_set, self._rngs[i]))
-                self.scenarios = r.scenarios
-                self._paths = {}
-            noise = self.config.posture_noise
-            if np.any(noise > 0):
-                postures = np.array(
-                    [start_posture(self.scenarios[i], self._rngs[i], noise) for i in members]
-                )
-            else:  # no draw: the scenarios' postures
-                postures = r.batch.state0[members, POSTURE]
-            r.reset_members(members, postures)
+            self._restart(np.flatnonzero(restart))
         ended = r.step(actions, active)
         rewards = r.value("reward").copy()
         terminated = r.flag("terminated").copy()
@@ -267,12 +254,58 @@ class WMRVectorEnv(VectorEnv):
             info["_metrics"] = done
         self._prev_done = terminated | truncated
         if self.render_mode is not None:
-            if any_restart:
-                self._trail_len[restart] = 0
             rows_index = np.arange(self.num_envs)
             self._trail[rows_index, self._trail_len] = r.state[:, POSITION]
             self._trail_len += 1
         return r.obs.copy(), rewards, terminated, truncated, info
+
+    def _restart(self, members: np.ndarray) -> None:
+        """New episodes for ``members`` (indices), drawing from their generators as the single
+        env's unseeded ``reset`` does: a scenario set's variant, then the posture noise."""
+        r = self._robots
+        if self.scenario_set is not None:
+            for i in members:
+                r.set_member(i, draw_variant(self.scenario_set, self._rngs[i]))
+            self.scenarios = r.scenarios
+            self._paths = {}
+        noise = self.config.posture_noise
+        if np.any(noise > 0):
+            postures = np.array(
+                [start_posture(self.scenarios[i], self._rngs[i], noise) for i in members]
+            )
+        else:  # no draw: the scenarios' postures
+            postures = r.batch.state0[members, POSTURE]
+        r.reset_members(members, postures)
+        if self.render_mode is not None:
+            self._trail_len[members] = 0
+
+    def restart_ended(self) -> np.ndarray:
+        """Same-step autoreset (SB3's convention, used by :class:`wmr_gym.sb3.WMRVecEnv`):
+        restart now the members whose episode ended on the last step and return their indices;
+        the observation of the next step's caller is then their reset observation, and the next
+        ``step`` acts on every member. The ended members' last observations must be read before.
+        """
+        members = np.flatnonzero(self._prev_done)
+        if members.size:
+            self._restart(members)
+            r = self._robots
+            r.observe()  # the others' observations are recomputed unchanged
+            self._prev_done[:] = False
+            if self.render_mode is not None:
+                self._trail[members, 0] = r.state[members, POSITION]
+                self._trail_len[members] = 1
+        return members
+
+    @property
+    def gains_in_force(self) -> np.ndarray:
+        """A copy of the (num_envs, k) gains in force (gains mode), in the Gains record's order."""
+        k = self.config.action_size if self.config.gains_mode else 0
+        return self._robots.gains[:, :k].copy()
+
+    @property
+    def observations(self) -> np.ndarray:
+        """A copy of the (num_envs, n_obs) float32 observations of the members' current step."""
+        return self._robots.obs.copy()
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
