@@ -111,7 +111,15 @@ def check_environment_example(ns: dict, printed: str, made: list) -> None:
         e.close()
 
 
-CHECKS = [check_library_example, check_environment_example]
+def check_policy_example(ns: dict, printed: str, made: list) -> None:
+    # run_policy(FixedGains(paper), "circle", ...)  # == simulate("circle", "backstepping", ...)
+    expected = wmr_gym.simulate("circle", "backstepping", "paper", torque_limit=0.3).metrics
+    for name, value in expected.items():
+        assert ns["run"].metrics[name] == pytest.approx(value, rel=1e-12, abs=1e-15), name
+    assert float(printed) == pytest.approx(expected["itae_position"], rel=1e-12)
+
+
+CHECKS = [check_library_example, check_environment_example, check_policy_example]
 
 
 def test_every_readme_python_example_has_a_checker():

@@ -40,7 +40,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import bench_optimizers, evaluate, perf, reproduce, robustness, tune_command
+    from . import bench_optimizers, evaluate, perf, reproduce, rl, robustness, tune_command
 
     parser = _Parser(
         prog="python -m tune",
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         "With no command, runs the main job (see README).",
     )
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    for module in (evaluate, perf, reproduce, tune_command, bench_optimizers, robustness):
+    for module in (evaluate, perf, reproduce, tune_command, bench_optimizers, robustness, rl):
         module.add_parser(sub)
     return parser
 

@@ -297,6 +297,11 @@ class WMRVectorEnv(VectorEnv):
         return members
 
     @property
+    def episode_steps(self) -> int:
+        """Steps from reset to the horizon of the members' scenarios (they share one duration)."""
+        return self._robots.n_decisions
+
+    @property
     def gains_in_force(self) -> np.ndarray:
         """A copy of the (num_envs, k) gains in force (gains mode), in the Gains record's order."""
         k = self.config.action_size if self.config.gains_mode else 0

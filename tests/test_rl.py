@@ -1,0 +1,138 @@
+"""The RL baseline: each algorithm trains briefly on the batch VecEnv and is scored by the one
+evaluation path; the ``rl`` commands' contract (bad input, missing extra, interrupts, outputs)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import wmr_gym
+
+pytest.importorskip("stable_baselines3")
+
+from tune import cli  # noqa: E402
+from tune.rl import train_command  # noqa: E402
+from tune.rl.policy import policy_from_files  # noqa: E402
+from wmr_gym.policies import run_policy  # noqa: E402
+
+SHORT = {  # a few thousand steps: the warm-up and rollouts shortened to fit
+    "ppo": {"n_steps": 256, "batch_size": 128, "n_epochs": 2},
+    "sac": {"learning_starts": 500, "gradient_steps": 1},
+    "td3": {"learning_starts": 500, "gradient_steps": 1},
+}
+
+
+@pytest.mark.parametrize(("algo", "env"), [("ppo", "torque"), ("sac", "gains"), ("td3", "torque")])
+def test_each_algorithm_trains_on_the_batch_vec_env_and_is_scored(algo, env, tmp_path, monkeypatch):
+    from tune.rl import train as train_module
+
+    real = train_module.train
+    monkeypatch.setattr(
+        train_module, "train", lambda *a, **k: real(*a, **{**k, "overrides": SHORT[algo]})
+    )
+    out = tmp_path / "run"
+    argv = ["rl", "train", "--algo", algo, "--env", env, "--timesteps", "3000", "--seed", "1"]
+    assert cli.main([*argv, "--n-envs", "4", "--out", str(out), "--no-progress"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(train_command.OUTPUTS)
+
+    with open(out / "train.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows, "episodes ended during training"
+    for row in rows:  # every number finite; the metrics the kernel's
+        assert all(np.isfinite(float(v)) for v in row.values())
+        assert 0 < int(row["timesteps"]) <= 3000 + 4 * 512
+        assert float(row["final_position_error"]) >= 0 and row["diverged"] in ("0", "1")
+
+    policy, doc = policy_from_files(out / "model.zip")
+    assert doc["algo"] == algo and doc["env"] == env and doc["seed"] == 1
+    assert doc["eval_kwargs"] == {"torque_limit": 0.3}
+    run = run_policy(policy, "circle", doc["controller"], **doc["eval_kwargs"])
+    assert all(np.isfinite(float(v)) for v in run.metrics.values())
+    # the command prints the same metrics as the library path
+    trajectory = tmp_path / "traj.csv"
+    argv = ["rl", "evaluate", str(out / "model.zip"), "--scenario", "circle", "--json"]
+    assert cli.main([*argv, "--save-trajectory", str(trajectory)]) == 0
+
+
+def test_rl_evaluate_prints_run_policys_metrics(tmp_path, capsys):
+    from tune.rl.train import train
+
+    result = train(
+        "ppo",
+        "gains",
+        controller="backstepping",
+        scenario_set="nominal",
+        timesteps=512,
+        seed=0,
+        n_envs=2,
+        centre=wmr_gym.BacksteppingGains.paper(),
+        progress=False,
+        overrides=SHORT["ppo"],
+    )
+    train_command.write_outputs(tmp_path, result)
+    capsys.readouterr()
+    argv = ["rl", "evaluate", str(tmp_path / "model.zip"), "--scenario", "figure-eight"]
+    assert cli.main([*argv, "--json", "--save-trajectory", str(tmp_path / "t.csv")]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    policy, doc = policy_from_files(tmp_path / "model.zip")
+    expected = run_policy(policy, "figure-eight", "backstepping", torque_limit=0.3).metrics
+    assert printed["metrics"] == expected
+    with open(tmp_path / "t.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:2] == ["t", "x"] and len(rows) == 1 + 200  # 20 s of 0.1 s decisions
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--env", "gains", "--centre-gains", "nope.json"], "nope.json"),
+        (["--env", "torque", "--centre-gains", "paper"], "--centre-gains is for --env gains"),
+        (["--env", "gains", "--controller", "pid"], "kd1, kd2 are not positive"),
+        (["--env", "torque", "--seed", "-1"], "--seed must be in"),
+        (["--env", "torque", "--n-envs", "0"], "--n-envs must be in"),
+        (["--env", "torque", "--timesteps", "1e3"], "--timesteps must be an integer"),
+    ],
+)
+def test_rl_train_bad_input_exits_2_with_one_line_and_writes_nothing(
+    argv, message, tmp_path, capsys
+):
+    out = tmp_path / "out"
+    base = ["rl", "train", "--algo", "ppo", "--timesteps", "100", "--seed", "0", "--out", str(out)]
+    assert cli.main(base + argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_rl_commands_without_the_extra_say_how_to_install_it(monkeypatch, tmp_path, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "stable_baselines3" else real(name, *a),
+    )
+    argv = ["rl", "train", "--algo", "sac", "--env", "torque", "--timesteps", "10", "--seed", "0"]
+    assert cli.main([*argv, "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == (
+        'error: the rl commands need stable-baselines3 and torch: pip install "wmr-gym[rl]"\n'
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_rl_train_interrupted_exits_130_and_leaves_no_output(monkeypatch, tmp_path, capsys):
+    from tune.rl import train as train_module
+
+    def interrupt(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module.TrainLog, "_on_step", interrupt)
+    out = tmp_path / "out"
+    argv = ["rl", "train", "--algo", "ppo", "--env", "torque", "--timesteps", "100", "--seed", "0"]
+    assert cli.main([*argv, "--out", str(out), "--no-progress"]) == 130
+    assert capsys.readouterr().err == "interrupted\n"
+    assert [p.name for p in out.iterdir()] == []  # neither outputs nor the lock

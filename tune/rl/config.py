@@ -1,0 +1,103 @@
+"""The fair configuration of the learned baselines and their hyperparameters (no SB3 import).
+
+Environment (README "RL baseline" gives the reasons):
+
+* torque limit 0.3 N m per wheel in both modes, the limit the tuned and hand-tuned gains are
+  scored at (``PAPER_TORQUE_LIMIT``);
+* torque mode: decisions every 10 ms (the env's default), 10-s training episodes drawn from the
+  ``nominal`` set's training split (lines and sinusoids, starts 0-2 m and up to 60 deg off),
+  a robot counted lost 5 m off the reference (the default 50 m only wastes samples), a
+  time-invariant tracking reward (:mod:`tune.rl.reward`) and observations normalised by running
+  statistics (SB3's ``VecNormalize``);
+* gains mode: backstepping's gains every 0.1 s, the action scheduling them around the gains tuned
+  on the same training split (:class:`tune.rl.policy.GainsMap`), the env's default reward (minus
+  the tuner's cost), so a zero action is the tuned controller.
+
+Hyperparameters start from rl-baselines3-zoo (``hyperparams/*.yml``) entries of comparable
+continuous-control tasks; ``ZOO_ENTRY`` names each and the README says what was changed and why.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+PAPER_TORQUE_LIMIT = 0.3  # N m per wheel: the limit the tuned gains are scored at
+TRAIN_SET = "nominal"  # training split of this set; its held-out split scores the policies
+TRAIN_LOST_BOUND = 5.0  # m: max_position_error while training (starts are at most 2 m off)
+GAINS_CONTROLLER = "backstepping"
+GAINS_SCALE = 0.25  # half-width of the scheduled gains around the centre, normalised coordinates
+ALGOS = ("ppo", "sac", "td3")
+ENVS = ("torque", "gains")
+
+ZOO_ENTRY = {
+    "ppo": "ppo.yml HalfCheetahBulletEnv-v0 (the pybullet defaults)",
+    "sac": "sac.yml HalfCheetahBulletEnv-v0 (the pybullet defaults; also BipedalWalker-v3)",
+    "td3": "td3.yml LunarLanderContinuous-v2",
+}
+
+# Keyword arguments of the SB3 constructors; ``activation`` names a torch.nn class and is resolved
+# when torch is imported (tune.rl.train).
+HYPERPARAMETERS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "n_steps": 256,  # zoo: 512 with 16 envs; 256 with 16 updates as often per sample
+        "batch_size": 256,  # zoo: 128
+        "gamma": 0.99,
+        "gae_lambda": 0.9,
+        "n_epochs": 10,  # zoo: 20; half the gradient steps per sample, for a CPU budget
+        "ent_coef": 0.0,
+        "sde_sample_freq": 4,
+        "max_grad_norm": 0.5,
+        "vf_coef": 0.5,
+        "learning_rate": 3e-4,  # zoo: 3e-5 over 2e6 steps; ten times that for a minutes budget
+        "use_sde": True,
+        "clip_range": 0.4,
+        "policy_kwargs": {
+            "log_std_init": -2.0,
+            "ortho_init": False,
+            "activation": "ReLU",
+            "net_arch": {"pi": [256, 256], "vf": [256, 256]},
+        },
+    },
+    "sac": {
+        "learning_rate": 7.3e-4,
+        "buffer_size": 300_000,
+        "batch_size": 256,
+        "ent_coef": "auto",
+        "gamma": 0.98,
+        "tau": 0.02,
+        "train_freq": 1,  # zoo: 8 single-env steps; 1 step of 8 envs is 8 transitions
+        "gradient_steps": 2,  # zoo: 8 per 8 transitions; a quarter of that, for a CPU budget
+        "learning_starts": 10_000,
+        "use_sde": True,
+        "policy_kwargs": {"log_std_init": -3.0, "net_arch": [256, 256]},  # zoo: [400, 300]
+    },
+    "td3": {
+        "batch_size": 256,
+        "learning_starts": 1000,
+        "train_freq": 1,
+        "gradient_steps": 2,
+        "noise": ("ornstein-uhlenbeck", 0.1),
+        "policy_kwargs": {"net_arch": [256, 256]},  # SB3's default is [400, 300]
+    },
+}
+
+N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
+
+
+def env_kwargs(env: str, *, controller: str | None = None, scenario_set: str = TRAIN_SET) -> dict:
+    """The training environment's keyword arguments for :class:`wmr_gym.sb3.WMRVecEnv`."""
+    kwargs: dict[str, Any] = {"torque_limit": PAPER_TORQUE_LIMIT, "scenario_set": scenario_set}
+    if env == "torque":
+        kwargs["max_position_error"] = TRAIN_LOST_BOUND
+        return {"controller": "torque", **kwargs}
+    return {"controller": controller or GAINS_CONTROLLER, **kwargs}
+
+
+TRAINING_ONLY = ("controller", "scenario_set", "max_position_error")
+
+
+def eval_kwargs(train_kwargs: dict) -> dict:
+    """The evaluation env's keyword arguments (besides controller and scenario): the training
+    ones without the set (the scenario is given) and with the env's default lost bound, so that
+    every controller is scored in the same env."""
+    return {k: v for k, v in train_kwargs.items() if k not in TRAINING_ONLY}

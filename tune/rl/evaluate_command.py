@@ -1,0 +1,86 @@
+"""``python -m tune rl evaluate MODEL.zip --scenario NAME``: one deterministic episode of a trained
+policy, scored by :func:`wmr_gym.policies.run_policy` (the path fixed gains are scored by too),
+printed as ``evaluate`` prints its metrics. The model's ``policy.json`` beside it gives the env
+settings it was trained for (torque limit, mode, controller) and its normalisation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+
+import wmr_gym
+
+from .. import report
+from ..errors import CliError
+from ..paths import probe_file
+from . import require_rl_extra
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("evaluate", help="score a trained policy on one scenario")
+    p.add_argument("model", metavar="MODEL.zip", help="a model.zip written by 'rl train'")
+    p.add_argument("--scenario", default="paper-origin", choices=list(wmr_gym.SCENARIOS))
+    p.add_argument("--save-trajectory", metavar="FILE.csv", help="write one row per decision")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def load_policy(model: str | os.PathLike):
+    """The predictor and ``policy.json`` of ``model``; CliError naming what is wrong."""
+    path = Path(model)
+    if not path.is_file():
+        raise CliError(f"MODEL.zip {os.fspath(model)!r} is not a file")
+    from .policy import policy_from_files
+
+    try:
+        return policy_from_files(path)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    except Exception as exc:  # noqa: BLE001  (SB3's loader raises anything for a bad zip)
+        raise CliError(
+            f"MODEL.zip {os.fspath(model)!r} is not a stable-baselines3 model of its "
+            f"policy.json: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}"
+        ) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    require_rl_extra()
+    if args.save_trajectory is not None:
+        probe_file("--save-trajectory", args.save_trajectory)
+    policy, doc = load_policy(args.model)
+    from wmr_gym.policies import run_policy
+
+    result = run_policy(
+        policy,
+        args.scenario,
+        doc["controller"],
+        record=args.save_trajectory is not None,
+        **doc["eval_kwargs"],
+    )
+    metrics = result.metrics
+    bad = [name for name, value in metrics.items() if not math.isfinite(float(value))]
+    if bad:
+        raise CliError(f"the policy's metrics on {args.scenario} are not finite: {', '.join(bad)}")
+    if args.save_trajectory is not None:
+        report.write_csv(args.save_trajectory, result.columns, result.trajectory.tolist())
+    if args.json:
+        out = {
+            "model": os.fspath(args.model),
+            "algo": doc["algo"],
+            "env": doc["env"],
+            "controller": doc["controller"],
+            "scenario": args.scenario,
+            "metrics": metrics,
+        }
+        print(json.dumps(out, allow_nan=False))
+    else:
+        print(
+            f"{doc['algo']} policy ({doc['env']} mode, {doc['controller']}) on {args.scenario} "
+            f"({', '.join(f'{k} = {v}' for k, v in doc['eval_kwargs'].items())})"
+        )
+        for name, value in metrics.items():
+            print(f"  {name:24s} {value}")
+    return 0
