@@ -88,20 +88,26 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.save_trajectory is not None:
         traj.to_csv(args.save_trajectory)
-    if args.json:
-        doc = {
-            "controller": args.controller,
-            "scenario": args.scenario,
-            "gains": gains.to_dict(),
-            "metrics": metrics,
-        }
-        print(json.dumps(doc, allow_nan=False))
-    else:
-        print(
-            f"{args.controller} on {args.scenario} (dt = {args.dt:g} s, torque limit = "
-            f"{'none' if args.torque_limit is None else f'{args.torque_limit:g} N m'})"
-        )
-        print("gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in gains.to_dict().items()))
-        for name, value in metrics.items():
-            print(f"  {name:24s} {value}")
+    limit = "none" if args.torque_limit is None else f"{args.torque_limit:g} N m"
+    print_result(
+        {"controller": args.controller, "scenario": args.scenario, "gains": gains.to_dict()},
+        metrics,
+        args.json,
+        [
+            f"{args.controller} on {args.scenario} (dt = {args.dt:g} s, torque limit = {limit})",
+            "gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in gains.to_dict().items()),
+        ],
+    )
     return 0
+
+
+def print_result(fields: dict, metrics: dict, as_json: bool, heading: list[str]) -> None:
+    """One run's metrics: one JSON object of ``fields`` and ``metrics``, or the ``heading``
+    lines and one line per metric (``evaluate`` and ``rl evaluate`` print alike)."""
+    if as_json:
+        print(json.dumps({**fields, "metrics": metrics}, allow_nan=False))
+        return
+    for line in heading:
+        print(line)
+    for name, value in metrics.items():
+        print(f"  {name:24s} {value}")

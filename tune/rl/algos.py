@@ -27,8 +27,7 @@ def constructor_kwargs(
 ) -> dict[str, Any]:
     """The constructor's keyword arguments: the configured ones (updated by ``overrides``) with
     the activation resolved to its torch.nn class and an exploration noise object (TD3)."""
-    kwargs = copy.deepcopy(HYPERPARAMETERS[algo])
-    kwargs.update(overrides or {})
+    kwargs = copy.deepcopy({**HYPERPARAMETERS[algo], **(overrides or {})})
     policy = kwargs.get("policy_kwargs", {})
     if "activation" in policy:
         policy["activation_fn"] = getattr(torch.nn, policy.pop("activation"))

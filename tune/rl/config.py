@@ -25,7 +25,7 @@ PAPER_TORQUE_LIMIT = 0.3  # N m per wheel: the limit the tuned gains are scored 
 TRAIN_SET = "nominal"  # training split of this set; its held-out split scores the policies
 TRAIN_LOST_BOUND = 5.0  # m: max_position_error while training (starts are at most 2 m off)
 GAINS_CONTROLLER = "backstepping"
-GAINS_SCALE = 0.25  # half-width of the scheduled gains around the centre, normalised coordinates
+GAINS_SCALE = 0.1  # half-width of the scheduled gains around the centre, normalised coordinates
 ALGOS = ("ppo", "sac", "td3")
 ENVS = ("torque", "gains")
 
@@ -80,6 +80,10 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
         "policy_kwargs": {"net_arch": [256, 256]},  # SB3's default is [400, 300]
     },
 }
+
+# Gains mode: SB3's orthogonal initialisation (gain 0.01 on the action layer) makes the initial
+# mean action about 0, the centre's gains, so that the schedule starts at the tuned controller.
+GAINS_MODE_CHANGES: dict[str, dict[str, Any]] = {"policy_kwargs": {"ortho_init": True}}
 
 N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
 

@@ -6,7 +6,6 @@ settings it was trained for (torque limit, mode, controller) and its normalisati
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from pathlib import Path
@@ -15,6 +14,7 @@ import wmr_gym
 
 from .. import report
 from ..errors import CliError
+from ..evaluate import print_result
 from ..paths import probe_file
 from . import require_rl_extra
 
@@ -66,21 +66,19 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"the policy's metrics on {args.scenario} are not finite: {', '.join(bad)}")
     if args.save_trajectory is not None:
         report.write_csv(args.save_trajectory, result.columns, result.trajectory.tolist())
-    if args.json:
-        out = {
+    settings = ", ".join(f"{k} = {v}" for k, v in doc["eval_kwargs"].items())
+    print_result(
+        {
             "model": os.fspath(args.model),
             "algo": doc["algo"],
             "env": doc["env"],
             "controller": doc["controller"],
             "scenario": args.scenario,
-            "metrics": metrics,
-        }
-        print(json.dumps(out, allow_nan=False))
-    else:
-        print(
-            f"{doc['algo']} policy ({doc['env']} mode, {doc['controller']}) on {args.scenario} "
-            f"({', '.join(f'{k} = {v}' for k, v in doc['eval_kwargs'].items())})"
-        )
-        for name, value in metrics.items():
-            print(f"  {name:24s} {value}")
+        },
+        metrics,
+        args.json,
+        [
+            f"{doc['algo']} policy ({doc['env']} mode, {doc['controller']}) on {args.scenario} ({settings})"
+        ],
+    )
     return 0

@@ -14,8 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from ..report import write_json
-
 POLICY_FILE = "policy.json"
 POLICY_FORMAT = 1
 
@@ -121,9 +119,10 @@ class SB3Policy:
         return action, state
 
 
-def write_policy_file(folder: str | os.PathLike, doc: dict[str, Any]) -> None:
-    """``policy.json`` (atomically); ValueError before writing if a number is not finite."""
-    write_json(Path(folder) / POLICY_FILE, {"format": POLICY_FORMAT, **doc})
+def policy_text(doc: dict[str, Any]) -> str:
+    """The text of ``policy.json``; ValueError or TypeError for a value JSON cannot hold (a
+    non-finite number, an object), before anything is written."""
+    return json.dumps({"format": POLICY_FORMAT, **doc}, indent=2, allow_nan=False) + "\n"
 
 
 def read_policy_file(model_path: str | os.PathLike) -> dict[str, Any]:
@@ -161,8 +160,11 @@ def _finite_numbers(doc: Any) -> bool:
 
 def policy_from_files(model_path: str | os.PathLike) -> tuple[SB3Policy, dict[str, Any]]:
     """Load ``model_path`` (an SB3 zip) and its ``policy.json``: the predictor and the document."""
+    import torch
+
     from .algos import algo_class
 
+    torch.set_num_threads(1)  # a small MLP: more threads only wait for each other (85 ms a step)
     doc = read_policy_file(model_path)
     model = algo_class(doc["algo"]).load(os.fspath(model_path), device="cpu")
     norm = doc.get("normalization")

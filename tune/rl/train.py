@@ -144,7 +144,14 @@ def train(
         action_map = GainsMap(type(centre).normalize(centre.to_array()), config.GAINS_SCALE)
         wrapped = MappedActions(venv, action_map)
     normalized = VecNormalize(VecMonitor(wrapped), norm_obs=True, norm_reward=True, gamma=gamma)
-    model = make_model(algo, normalized, seed, overrides)
+    changes = dict(overrides or {})
+    if env == "gains" and algo == "ppo":  # SAC and TD3 initialise their networks their own way
+        policy = {
+            **config.HYPERPARAMETERS[algo]["policy_kwargs"],
+            **changes.get("policy_kwargs", {}),
+        }
+        changes["policy_kwargs"] = {**policy, **config.GAINS_MODE_CHANGES["policy_kwargs"]}
+    model = make_model(algo, normalized, seed, changes)
     log = TrainLog(timesteps, progress)
     start = time.perf_counter()
     try:
@@ -170,7 +177,7 @@ def train(
         "env_kwargs": kwargs,
         "eval_kwargs": config.eval_kwargs(kwargs),
         "zoo_entry": config.ZOO_ENTRY[algo],
-        "overrides": overrides or {},
+        "overrides": changes,
         "wall_time_s": wall,
         "normalization": norm.to_dict(),
         "action_map": action_map.to_dict(),

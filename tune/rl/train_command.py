@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_gym.atomic import write_atomic_with
+from wmr_gym.atomic import write_atomic_text, write_atomic_with
 from wmr_gym.controllers import CONTROLLERS
 from wmr_gym.scenario_sets import SETS
 
@@ -29,7 +29,7 @@ from ..gains_io import resolve_gains_arg
 from ..lock import folder_lock
 from ..paths import probe_folder
 from . import config, require_rl_extra
-from .policy import write_policy_file
+from .policy import POLICY_FILE, policy_text
 
 MAX_TIMESTEPS = 100_000_000
 MAX_ENVS = 1024
@@ -140,11 +140,12 @@ def write_outputs(out: Path, result) -> None:
     run stays beside them."""
     from .train import LOG_COLUMNS
 
+    text = policy_text(result.policy_doc)  # checked before anything is written
     for name in OUTPUTS:
         (out / name).unlink(missing_ok=True)
     report.write_csv(out / "train.csv", LOG_COLUMNS, result.rows)
     plot_training(out / "train.png", result.rows, result.policy_doc)
-    write_policy_file(out, result.policy_doc)
+    write_atomic_text(out / POLICY_FILE, lambda f: f.write(text))
     write_atomic_with(out / "model.zip", lambda tmp: result.model.save(tmp))
 
 
