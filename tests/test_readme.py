@@ -112,7 +112,7 @@ def check_environment_example(ns: dict, printed: str, made: list) -> None:
 
 
 def check_policy_example(ns: dict, printed: str, made: list) -> None:
-    # run_policy(FixedGains(paper), "circle", ...)  # == simulate("circle", "backstepping", ...)
+    # run.metrics == simulate("circle", "backstepping", "paper", torque_limit=0.3).metrics
     expected = wmr_gym.simulate("circle", "backstepping", "paper", torque_limit=0.3).metrics
     for name, value in expected.items():
         assert ns["run"].metrics[name] == pytest.approx(value, rel=1e-12, abs=1e-15), name

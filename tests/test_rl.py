@@ -18,10 +18,11 @@ from tune.rl import train_command  # noqa: E402
 from tune.rl.policy import policy_from_files  # noqa: E402
 from wmr_gym.policies import run_policy  # noqa: E402
 
-SHORT = {  # a few thousand steps: the warm-up and rollouts shortened to fit
-    "ppo": {"n_steps": 256, "batch_size": 128, "n_epochs": 2},
-    "sac": {"learning_starts": 500, "gradient_steps": 1},
-    "td3": {"learning_starts": 500, "gradient_steps": 1},
+SMALL = {"net_arch": [32, 32]}
+SHORT = {  # a few thousand steps: small networks, the warm-up and rollouts shortened to fit
+    "ppo": {"n_steps": 256, "batch_size": 256, "n_epochs": 2, "policy_kwargs": SMALL},
+    "sac": {"learning_starts": 1000, "gradient_steps": 1, "policy_kwargs": SMALL},
+    "td3": {"learning_starts": 1000, "gradient_steps": 1, "policy_kwargs": SMALL},
 }
 
 
@@ -34,7 +35,7 @@ def test_each_algorithm_trains_on_the_batch_vec_env_and_is_scored(algo, env, tmp
         train_module, "train", lambda *a, **k: real(*a, **{**k, "overrides": SHORT[algo]})
     )
     out = tmp_path / "run"
-    argv = ["rl", "train", "--algo", algo, "--env", env, "--timesteps", "3000", "--seed", "1"]
+    argv = ["rl", "train", "--algo", algo, "--env", env, "--timesteps", "2000", "--seed", "1"]
     assert cli.main([*argv, "--n-envs", "4", "--out", str(out), "--no-progress"]) == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(train_command.OUTPUTS)
 
@@ -43,7 +44,7 @@ def test_each_algorithm_trains_on_the_batch_vec_env_and_is_scored(algo, env, tmp
     assert rows, "episodes ended during training"
     for row in rows:  # every number finite; the metrics the kernel's
         assert all(np.isfinite(float(v)) for v in row.values())
-        assert 0 < int(row["timesteps"]) <= 3000 + 4 * 512
+        assert 0 < int(row["timesteps"]) <= 2000 + 4 * 256
         assert float(row["final_position_error"]) >= 0 and row["diverged"] in ("0", "1")
 
     policy, doc = policy_from_files(out / "model.zip")

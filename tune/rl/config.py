@@ -65,8 +65,8 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
         "ent_coef": "auto",
         "gamma": 0.98,
         "tau": 0.02,
-        "train_freq": 1,  # zoo: 8 single-env steps; 1 step of 8 envs is 8 transitions
-        "gradient_steps": 2,  # zoo: 8 per 8 transitions; a quarter of that, for a CPU budget
+        "train_freq": 1,  # zoo: 8 single-env steps; 1 step of the batch is n_envs transitions
+        "gradient_steps": 2,  # zoo: 1 per transition; fewer, for a CPU budget
         "learning_starts": 10_000,
         "use_sde": True,
         "policy_kwargs": {"log_std_init": -3.0, "net_arch": [256, 256]},  # zoo: [400, 300]
