@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         evaluate,
         perf,
         reproduce,
+        rl,
         robustness,
         sweep_command,
         tune_command,
@@ -70,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
         robustness,
         bound,
         benchmark,
+        rl,
     ):
         module.add_parser(sub)
     return parser
