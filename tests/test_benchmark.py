@@ -102,3 +102,21 @@ def test_the_committed_deterministic_rows_match_a_fresh_evaluation():
         assert float(line["cost"]) == pytest.approx(wmr_gym.cost_from_metrics(m.metrics), rel=1e-9)
         checked += 1
     assert checked == len(paper) * (len(plan.SHAPES) * 2)
+
+
+def test_a_torque_policy_replayed_through_the_kernel_is_the_episode_it_was_scored_on():
+    """The trajectory figures show a torque policy's run as its torques replayed through
+    replay_torques: the same run, so the same metrics as the env's episode."""
+    pytest.importorskip("stable_baselines3")
+    from tune.benchmark import scoring
+
+    found, _ = rows.policy_rows()
+    torque = [r for r in found if r.source["mode"] == "torque"]
+    if not torque:
+        pytest.skip("no committed torque policy")
+    replayed = scoring.policy_trajectories(torque[0])
+    scores = scoring.score_policy_row(torque[0], held_out=1)
+    for scenario, traj in replayed.items():
+        want = scores[plan.Column(scenario, 0.3)].metrics
+        for name, value in traj.metrics.items():
+            assert float(value) == pytest.approx(want[name], rel=1e-9, abs=1e-12), name

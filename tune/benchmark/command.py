@@ -153,7 +153,12 @@ def _report(args, out, sizes, table_rows, robust, nominal, t0) -> int:
         for row in table_rows
         if row.kind == "gains"
     }
-    bound, notes = rows.bound_row()
+    policies, notes = rows.policy_rows()
+    for row in policies:
+        table_rows.append(row)
+        scores[row.key] = scoring.score_policy_row(row, sizes.held_out)
+    bound, bound_notes = rows.bound_row()
+    notes += bound_notes
     if bound is not None:
         table_rows.append(bound)
         scores[bound.key] = scoring.score_bound_row(bound)
@@ -164,6 +169,10 @@ def _report(args, out, sizes, table_rows, robust, nominal, t0) -> int:
         if row.kind == "gains":
             seed = median_seed(row, scores[row.key])
             runs[row.key] = trajectories(row, seed)
+        elif row.kind == "policy":
+            replayed = scoring.policy_trajectories(row)
+            if replayed is not None:
+                runs[row.key] = replayed
     sweeps = {
         c: figures_sweeps(c, nominal[c], next(r for r in robust if r.controller == c), sizes)
         for c in plan.CONTROLLERS

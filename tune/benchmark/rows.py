@@ -274,3 +274,40 @@ def bound_row() -> tuple[Row | None, list[str]]:
         source=docs,
     )
     return row, missing
+
+
+RL_MODELS = {  # mode: the committed model (results/rl/README.md says how each was trained)
+    "torque": Path("results") / "rl" / "torque" / "model.zip",
+    "gains": Path("results") / "rl" / "gains" / "model.zip",
+}
+
+
+def policy_rows() -> tuple[list[Row], list[str]]:
+    """The committed RL policies (torque mode and gains scheduling), loaded with what they were
+    trained with, and a note for each that cannot be (no ``rl`` extra, no model)."""
+    import importlib.util
+
+    if importlib.util.find_spec("stable_baselines3") is None:
+        return [], ['The RL rows need the `rl` extra: `pip install torch==2.13.0 "wmr-gym[rl]"`.']
+    from ..rl.policy import policy_from_files
+
+    out, notes = [], []
+    for mode, path in RL_MODELS.items():
+        if not path.is_file():
+            notes.append(f"No committed {mode}-mode policy at {path}: its row is missing.")
+            continue
+        policy, doc = policy_from_files(path)
+        algo = str(doc["algo"]).upper()
+        what = "wheel torques" if mode == "torque" else f"{doc['controller']} gains scheduled"
+        out.append(
+            Row(
+                f"rl-{mode}",
+                f"RL policy: {what} ({algo}, {doc['timesteps']:,} steps, seed {doc['seed']})",
+                doc["controller"],
+                "policy",
+                budget=int(doc["timesteps"]),
+                wall_s=float(doc["wall_time_s"]) if doc.get("wall_time_s") is not None else None,
+                source={"policy": policy, "doc": doc, "mode": mode},
+            )
+        )
+    return out, notes

@@ -136,3 +136,58 @@ def score_bound_row(row: Row) -> dict:
         metrics["diverged"] = 0.0
         out[column] = Score(metrics=metrics, cost=float(doc["minimum_cost"]))
     return out
+
+
+def score_policy_row(row: Row, held_out: int) -> dict:
+    """``{column: Score}`` of a policy row: each column's episodes through
+    :func:`wmr_gym.policies.run_policy` (deterministic actions, the env the policy was scored in
+    at training: its ``eval_kwargs``), the env's metrics and the tuner's cost of them."""
+    from wmr_gym.policies import run_policy
+
+    policy, doc = row.source["policy"], row.source["doc"]
+    kwargs = dict(doc.get("eval_kwargs") or {})
+
+    def run(scenario) -> dict:
+        metrics = run_policy(policy, scenario, row.controller, **kwargs).metrics
+        return {k: float(v) for k, v in metrics.items()}
+
+    out = {}
+    for column in plan.LIMITED:
+        if column.held_out_statistic is None:
+            m = run(column.scenario)
+            out[column] = _combine([m], [float(cost_from_metrics(m))], m["diverged"])
+    held = [c for c in plan.LIMITED if c.held_out_statistic is not None]
+    runs = [run(v) for v in held_out_variants(held_out)]
+    metrics = {k: np.array([r[k] for r in runs]) for k in runs[0]}
+    cost = np.asarray(cost_from_metrics(metrics), dtype=float)
+    stats = variant_statistics(metrics, cost, STATISTIC_METRICS)
+    for column in held:
+        s = stats[column.held_out_statistic]
+        out[column] = _combine([s], [s["cost"]], float(np.mean(metrics["diverged"])))
+    return out
+
+
+def policy_trajectories(row: Row) -> dict | None:
+    """``{scenario: Trajectory}`` of a torque-mode policy on the figure scenarios: its episode's
+    wheel torques (the env's action times the limit, held over each control period) replayed
+    through :func:`wmr_gym.replay_torques`, which gives the kernel's full trajectory of the same
+    run (e1-e3, z1-z2 and the torques as applied). None for a gains policy, whose record holds the
+    gains it chose, not torques."""
+    from wmr_gym.envs.core import DEFAULT_CONTROL_PERIOD
+    from wmr_gym.policies import run_policy
+
+    if row.source["mode"] != "torque":
+        return None
+    policy, doc = row.source["policy"], row.source["doc"]
+    kwargs = dict(doc.get("eval_kwargs") or {})
+    limit = kwargs["torque_limit"]
+    hold = round(kwargs.get("control_period", DEFAULT_CONTROL_PERIOD) / kwargs.get("dt", 1e-3))
+    out = {}
+    for scenario in plan.TRAJECTORY_SCENARIOS:
+        run = run_policy(policy, scenario, "torque", record=True, **kwargs)
+        cols = [run.columns.index("action_0"), run.columns.index("action_1")]
+        torques = np.repeat(run.trajectory[:, cols] * limit, hold, axis=0)
+        out[scenario] = wmr_gym.replay_torques(
+            scenario, torques, torque_limit=limit, dt=kwargs.get("dt", 1e-3)
+        )
+    return out
