@@ -146,3 +146,15 @@ def test_ci_runs_the_readme_test_command_verbatim():
     test_command = next(b.strip() for b in bash_blocks if "pytest" in b)
     ci_lines = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_command in ci_lines
+
+
+def test_the_benchmark_headline_in_the_readme_is_the_committed_one():
+    """The README's headline table is results/benchmark.md's, as `python -m tune benchmark`
+    wrote it: no number in it is typed in by hand."""
+    committed = (ROOT / "results" / "benchmark.md").read_text()
+    table = re.search(r"## Headline \(0\.3 N m per wheel\)\n\n(\|.*?\n)\n", committed, re.S)
+    shown = re.search(
+        r"<!-- headline: results/benchmark.md -->\n(.*?)<!-- /headline -->", README, re.S
+    )
+    assert table is not None and shown is not None
+    assert shown.group(1) == table.group(1)

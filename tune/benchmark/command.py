@@ -192,6 +192,8 @@ def _report(args, out, sizes, table_rows, robust, nominal, t0) -> int:
     figures.plot_mismatch(fig_dir / "mismatch.png", sweeps)
     tables.write_benchmark_csv(out / "benchmark.csv", table_rows, scores)
     command = "python -m tune benchmark" + (" --quick" if args.quick else "")
+    command += " --resume" if args.resume else ""
+    command += "" if args.executor == "local" else f" --executor {shlex.quote(args.executor)}"
     if args.out is not None:
         command += f" --out {shlex.quote(args.out)}"
     text = tables.markdown(
@@ -202,6 +204,7 @@ def _report(args, out, sizes, table_rows, robust, nominal, t0) -> int:
         quick=args.quick,
         command=command,
         notes=[*findings(table_rows, scores), *notes],
+        resumed=args.resume,
     )
     write_atomic_text(out / "benchmark.md", lambda f: f.write(text))
     print(f"wrote {out / 'benchmark.md'}, {out / 'benchmark.csv'} and {fig_dir}/ in {wall:.0f} s")
