@@ -123,14 +123,20 @@ def plot_pareto(
         if bound_time is not None:
             ax.axvline(bound_time, color="k", ls=":", lw=1, label="bound: minimum time")
         ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("tracking settling time [s]")
-        ax.set_ylabel("energy [N^2 m^2 s]")
-        ax.set_title(f"{controller}, paper-origin, 0.3 N m", fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6)
+        _style(ax, "tracking settling time [s]", "energy [N^2 m^2 s]",
+               f"{controller}, paper-origin, 0.3 N m", legend=6)  # fmt: skip
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def _style(ax, xlabel: str, ylabel: str, title: str, *, legend: int) -> None:
+    """A log cost axis, labels, a title, a grid and the legend of one panel."""
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=legend)
 
 
 def plot_convergence(path: str | os.PathLike, rows: Sequence[Row]) -> None:
@@ -150,12 +156,8 @@ def plot_convergence(path: str | os.PathLike, rows: Sequence[Row]) -> None:
             ax.fill_between(
                 evals[:n], best.min(axis=0), best.max(axis=0), color=line.get_color(), alpha=0.2
             )
-        ax.set_yscale("log")
-        ax.set_xlabel("evaluations")
-        ax.set_ylabel("best cost so far")
-        ax.set_title(f"{controller}: median and range over seeds", fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        _style(ax, "evaluations", "best cost so far",
+               f"{controller}: median and range over seeds", legend=8)  # fmt: skip
     fig.tight_layout()
     save_figure(fig, path)
 
