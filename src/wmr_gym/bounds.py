@@ -61,10 +61,14 @@ WINDOW_CHANGE = 0.01  # doubling the cost window may change the bound by at most
 MIN_WINDOW = 1.0  # s, the first cost window tried
 # bound_relax_factor 0: IPOPT otherwise relaxes every inequality by 1e-8, which lets P fall
 # below e_p by 1e-4 m through P^2 >= e1^2 + e2^2; METIS ordering (mumps_pivot_order 5) factors
-# the banded KKT systems several times faster than MUMPS's automatic choice here.
+# the banded KKT systems several times faster than MUMPS's automatic choice here. The adaptive
+# barrier update converges on paper-offset (a robot turning round at 30 m/s), where the
+# monotone one stalls near the optimum and falls into restoration. The objectives are scaled
+# to about 1 by the guess's value, so tol is relative.
 IPOPT_OPTIONS = {
-    "tol": 1e-10,
+    "tol": 1e-9,
     "acceptable_tol": 1e-8,
+    "mu_strategy": "adaptive",
     "max_iter": 3000,
     "print_level": 0,
     "bound_relax_factor": 0.0,
@@ -74,6 +78,11 @@ IPOPT_OPTIONS = {
 # A refinement starts from a solution that is feasible on the finer grid: keep it where it is
 # (IPOPT otherwise pushes bang-bang torques 1 % off their bounds and loses it).
 WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "mu_init": 1e-6}
+# A cost problem at 1 ms is first solved on COARSEN times longer intervals (4 ms: RK4 still
+# stable at the 30 m/s of paper-offset, where the yaw rate's v-coupling is about 500 1/s), whose
+# optimum, subdivided, starts the 1 ms problem: several times fewer iterations on the fine grid
+# than from the closed loop. Only the fine problem is the bound.
+COARSEN = 4
 
 
 def _casadi():
@@ -204,11 +213,27 @@ def _torques(tr: Trajectory) -> np.ndarray:
     return tr.data[:-1, [COLUMN.tau_r, COLUMN.tau_l]]
 
 
-def _refined(sc, torques, torque_limit, h, refine):
-    """States and torques of ``torques`` held over intervals h split ``refine`` ways, by the
-    kernel (so an exactly feasible guess for the finer grid)."""
-    tau = np.repeat(torques, refine, axis=0)
-    return _states(replay_torques(sc, tau, torque_limit=torque_limit, dt=h / refine)), tau
+def _subdivided(ca, sc, states, torques, h, k):
+    """States and torques for intervals h / k from a solution on intervals h: each interval's
+    torques held over its k sub-intervals, integrated by RK4 from that interval's node, so the
+    guess is continuous inside every interval even where the motion is open-loop unstable (a
+    replay of the whole sequence would drift from the nodes there)."""
+    n = torques.shape[0]
+    step = _step_function(ca, sc.plant.coefficients().tolist()).map(n)
+    tau = np.repeat(torques, k, axis=0)
+    fine = np.empty((k * n + 1, 5))
+    x = states[:-1].T
+    for j in range(k):
+        fine[j::k][:n] = x.T
+        x = np.asarray(step(x, torques.T, np.full((1, n), h / k)))
+    fine[-1] = states[-1]
+    return fine, tau
+
+
+def _coarsened(states, torques, k):
+    """Every k-th state and the mean torques over each k intervals (a guess on intervals k h)."""
+    n = torques.shape[0] // k
+    return states[: k * n + 1 : k], torques[: k * n].reshape(n, k, 2).mean(axis=1)
 
 
 # ------------------------------------------------------------------ solving
@@ -218,6 +243,10 @@ def _solve(ca, w, lbw, ubw, w0, f, g, lbg, ubg, warm=False):
     solver = ca.nlpsol("bound", "ipopt", nlp, {"ipopt": options, "print_time": False})
     sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
     status = solver.stats()["return_status"]
+    if status == "NonIpopt_Exception_Thrown":
+        # the problem's functions are fixed expressions that cannot raise: this is CasADi's
+        # KeyboardInterruptException (Ctrl-C, or SIGTERM under python -m tune), swallowed
+        raise KeyboardInterrupt
     if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
         raise RuntimeError(f"IPOPT did not converge: {status}")
     return np.asarray(sol["x"]).ravel()
@@ -232,11 +261,13 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     ref = _frame_rows(_reference(sc, t))
     # one column per node, (x, y, theta, v, omega, tau_R, tau_L, P, Q): a banded KKT system.
     # P >= e_p and Q >= |e3| (equal at the optimum); node 0's have no weight and no slack, and
-    # the last node's torques are never applied.
+    # the last node's torques are never applied. Q >= |e3| is written two exact ways, chosen
+    # per node by the guess: Q >= +/- atan2(sin e3, cos e3) where |e3| < pi / 2 (regular at
+    # e3 = 0, where the robot settles), cos Q <= cos e3 (with Q >= 0) near +/- pi, where atan2
+    # jumps by 2 pi (a robot turning round) and cos is smooth.
     W = ca.MX.sym("W", 9, n + 1)
     X, U, P, Q = W[:5, :], W[5:7, :-1], W[7, 1:], W[8, 1:]
     E = err(X, ca.DM(ref))[:, 1:]
-    e3 = ca.atan2(E[3, :], E[2, :])
     trap = np.full(n + 1, h)  # the kernel's trapezoid rule (record_sample)
     trap[[0, -1]] = 0.5 * h
     tw = (trap * t)[None, 1:]
@@ -248,6 +279,9 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     e_guess = np.asarray(err(x_init, ref))[:, 1:]
     p_guess = np.hypot(e_guess[0], e_guess[1])
     q_guess = np.abs(np.arctan2(e_guess[3], e_guess[2]))
+    near = ca.DM((q_guess < 0.5 * math.pi).astype(float)[None, :])
+    far = 1.0 - near
+    e3 = ca.atan2(E[3, :], E[2, :])
     j_guess = float(
         _running_cost(
             weights.position,
@@ -263,10 +297,10 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     g = ca.vertcat(
         ca.vec(defects),
         ca.vec(P**2 - E[0, :] ** 2 - E[1, :] ** 2),
-        ca.vec(Q - e3),
-        ca.vec(Q + e3),
+        ca.vec(near * (Q - e3) + far * (E[2, :] - ca.cos(Q))),
+        ca.vec(near * (Q + e3)),
     )
-    lbg = np.concatenate([np.zeros(5 * n), np.zeros(3 * n)])
+    lbg = np.zeros(8 * n)
     ubg = np.concatenate([np.zeros(5 * n), np.full(3 * n, np.inf)])
     w = ca.vec(W)
     lb = np.full((9, n + 1), -np.inf)
@@ -287,6 +321,22 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     X_opt, U_opt = cols[:, :5], cols[:-1, 5:7]
     value = float(ca.Function("J", [w], [J])(sol))
     return value, X_opt, U_opt
+
+
+def _coarse_to_fine(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=False):
+    """:func:`_cost_problem` on n intervals of h, started from the optimum on intervals of
+    COARSEN h (itself started from the guess) where n allows it and that problem converges."""
+    if not warm and n % COARSEN == 0 and n >= 50 * COARSEN:
+        xc, uc = _coarsened(x_guess, u_guess, COARSEN)
+        try:
+            _, xc, uc = _cost_problem(
+                ca, sc, torque_limit, COARSEN * h, n // COARSEN, xc, uc, weights, warm
+            )
+        except RuntimeError:
+            pass  # the fine problem from the guess itself
+        else:
+            x_guess, u_guess = _subdivided(ca, sc, xc, uc, COARSEN * h, COARSEN)
+    return _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm)
 
 
 def _terminal(ca, err, x_end, ref_row, delta, exact):
@@ -432,18 +482,22 @@ def minimum_time(
 
     The time is free; the torques are held over N intervals of h = T / N <= ``dt`` [s], N the
     samples the run ``guess`` takes to get there, which also gives the initial guess: a
-    Trajectory of the scenario at ``dt`` (such as :func:`minimum_cost`'s replay, by far the
-    better start for ``exact``) or the closed loop of (controller, gains), by default
-    :data:`GUESS_GAINS`. ``convergence`` holds the same problem on 2N intervals.
+    Trajectory of the scenario at ``dt`` (such as :func:`minimum_cost`'s replay) or the closed
+    loop of (controller, gains). By default the band starts from the closed loop of
+    :data:`GUESS_GAINS` and ``exact`` from the replay of a least-cost sequence over the first
+    cost window (one cost solve: a far better start than a closed loop that settles slowly).
+    ``convergence`` holds the same problem on 2N intervals.
     """
     sc, limit, dt = _checked(scenario, torque_limit, dt)
     ca = _casadi()
     started = time.perf_counter()
-    loop = _guess(sc, limit, dt, guess)
+    loop = (
+        _cost_start(ca, sc, limit, dt) if exact and guess is None else _guess(sc, limit, dt, guess)
+    )
     n = _arrival(sc, loop, exact)
     x, u = _states(loop)[: n + 1], _torques(loop)[:n]
     value, states, torques = _time_problem(ca, sc, limit, dt, n, x, u, n * dt, exact)
-    x2, u2 = _refined(sc, torques, limit, value / n, 2)
+    x2, u2 = _subdivided(ca, sc, states, torques, value / n, 2)
     value2, _, _ = _time_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, value, exact, True)
     h = value / n
     residual = _replay(
@@ -512,27 +566,33 @@ def minimum_cost(
     started = time.perf_counter()
     loop = _guess(sc, limit, dt, guess)
 
-    def solve(span):
+    def solve(span, shorter=None):
+        """The bound over ``span`` [s], from the guess, or warm from the ``shorter`` window's
+        optimum continued by the guess's tail (both settled there, so nearly continuous)."""
         n = round(span / dt)
-        return _cost_problem(ca, sc, limit, dt, n, _states(loop)[: n + 1], _torques(loop)[:n], w)
+        x, u = _states(loop)[: n + 1], _torques(loop)[:n]
+        if shorter is not None:
+            m = shorter[2].shape[0]
+            x, u = np.vstack([shorter[1], x[m + 1 :]]), np.vstack([shorter[2], u[m:]])
+        return _coarse_to_fine(ca, sc, limit, dt, n, x, u, w, warm=shorter is not None)
+
+    def doubled_of(span, best):
+        return solve(2 * span, best) if 2 * span <= sc.duration + 1e-12 else None
 
     if window is None:
-        span = 0.5
-        settle = loop.metrics["settling_time_tracking"]
-        while span < settle and 2 * span <= sc.duration:
-            span *= 2
+        span = _first_window(sc, loop)
         value, states, torques = solve(span)
         while True:
-            doubled = solve(2 * span) if 2 * span <= sc.duration else None
-            if doubled is None or (doubled[0] - value) <= WINDOW_CHANGE * value:
+            doubled = doubled_of(span, (value, states, torques))
+            if doubled is None or abs(doubled[0] - value) < WINDOW_CHANGE * value:
                 break
             span, (value, states, torques) = 2 * span, doubled
     else:
         span = dt * horizon_steps_within(window, dt, sc.duration)
         value, states, torques = solve(span)
-        doubled = solve(2 * span) if 2 * span <= sc.duration else None
+        doubled = doubled_of(span, (value, states, torques))
     n = torques.shape[0]
-    x2, u2 = _refined(sc, torques, limit, dt, 2)
+    x2, u2 = _subdivided(ca, sc, states, torques, dt, 2)
     value2, _, _ = _cost_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, w, True)
 
     def relative_gap(tr):
@@ -563,6 +623,27 @@ def minimum_cost(
         convergence=convergence,
         seconds=time.perf_counter() - started,
     )
+
+
+def _first_window(sc: Scenario, loop: Trajectory) -> float:
+    """The first cost window tried [s]: the first of 0.5 s, 1 s, 2 s, ... at least the closed
+    loop's settling time, at most the scenario's duration."""
+    span = 0.5
+    while span < loop.metrics["settling_time_tracking"] and 2 * span <= sc.duration:
+        span *= 2
+    return span
+
+
+def _cost_start(ca, sc: Scenario, limit: float, dt: float) -> Trajectory:
+    """The kernel's replay of the least cost over the first window from the default closed
+    loop (one solve, without the window and 2N checks): :func:`minimum_time`'s default start
+    for ``exact``, from which IPOPT needs a few iterations where from the closed loop it needs
+    minutes."""
+    loop = _guess(sc, limit, dt, None)
+    n = round(_first_window(sc, loop) / dt)
+    x, u = _states(loop)[: n + 1], _torques(loop)[:n]
+    _, _, torques = _coarse_to_fine(ca, sc, limit, dt, n, x, u, CostWeights())
+    return replay_torques(sc, torques, torque_limit=limit, dt=dt)
 
 
 def _integrals(tr: Trajectory) -> dict:

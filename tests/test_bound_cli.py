@@ -1,0 +1,119 @@
+"""``python -m tune bound``: the missing-extra line, bad input refused before any work, and the
+``--json`` document, CSVs and cache of a real (short-window) solve."""
+
+from __future__ import annotations
+
+import csv
+import functools
+import json
+import math
+import sys
+
+import pytest
+
+from tune import bound
+from tune.cli import main
+
+INSTALL = 'pip install "wmr-gym[bounds]"'
+
+
+def _one_line_error(capsys, fragment: str) -> None:
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("\n") == 1 and captured.err.startswith("error: "), captured.err
+    assert fragment in captured.err, captured.err
+
+
+def _files(folder) -> list:
+    return sorted(p.relative_to(folder) for p in folder.rglob("*"))
+
+
+@pytest.fixture
+def here(tmp_path, monkeypatch):
+    """The command writes its cache under ./results/bounds: run it in an empty folder."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_without_casadi_one_line_names_the_extra_and_nothing_is_written(here, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "casadi", None)  # import casadi raises ImportError
+    with pytest.raises(ImportError):
+        import casadi  # noqa: F401
+    assert main(["bound", "--scenario", "paper-origin", "--out", str(here / "out")]) == 2
+    _one_line_error(capsys, INSTALL)
+    assert list((here / "results" / "bounds").glob("*.json")) == []
+    assert list((here / "out").glob("*")) == []
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--scenario", "nowhere"], "nowhere"),
+        (["--scenario", "paper-origin", "--torque-limit", "-1"], "--torque-limit"),
+        (["--scenario", "paper-origin", "--torque-limit", "nan"], "--torque-limit"),
+        (["--scenario", "paper-origin", "--torque-limit", "lots"], "'lots'"),
+        (["--torque-limit", "0.3"], "--scenario"),
+    ],
+)
+def test_bad_scenario_or_limit_is_one_line_and_writes_nothing(here, capsys, argv, fragment):
+    assert main(["bound", *argv]) == 2
+    _one_line_error(capsys, fragment)
+    assert _files(here) == []
+
+
+def test_an_out_that_is_a_file_is_one_line_before_any_work(here, capsys):
+    (here / "taken").write_text("x")
+    assert main(["bound", "--scenario", "paper-origin", "--out", "taken"]) == 2
+    _one_line_error(capsys, "exists and is not a folder")
+    assert _files(here) == [here.joinpath("taken").relative_to(here)]
+
+
+def _finite_json(text: str):
+    def refuse(token):
+        raise AssertionError(f"non-finite {token} in the JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_json_document_csvs_and_cache_of_a_short_window(here, capsys, monkeypatch):
+    pytest.importorskip("casadi")
+    from wmr_gym import bounds
+
+    # the command's own path with a 0.2 s window, so that the solve takes seconds
+    monkeypatch.setattr(bounds, "minimum_cost", functools.partial(bounds.minimum_cost, window=0.2))
+    out = here / "out"
+    assert main(["bound", "--scenario", "paper-origin", "--json", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    doc = _finite_json(captured.out)
+    issue_keys = {
+        "scenario",
+        "torque_limit",
+        "minimum_time_band",
+        "minimum_time_exact",
+        "minimum_cost",
+        "window",
+        "residuals",
+    }
+    assert issue_keys <= set(doc)
+    assert doc["scenario"] == "paper-origin" and doc["torque_limit"] == 0.3
+    assert doc["window"] == pytest.approx(0.2)
+    assert set(doc["residuals"]) == set(bound.KINDS)
+    for kind in bound.KINDS:
+        assert isinstance(doc[kind], float) and 0.0 < doc[kind] < math.inf
+        assert set(doc["residuals"][kind]) == {"end_state", "value"}
+    # a time bound's band is reached before the exact reference; both are under the window
+    assert doc["minimum_time_band"] < doc["minimum_time_exact"] < doc["window"]
+    # the cache holds the printed document and cached() returns it
+    assert _finite_json(bound.cache_path("paper-origin", 0.3).read_text()) == doc
+    assert bound.cached("paper-origin", 0.3) == doc
+    for kind in bound.KINDS:
+        with open(out / f"{kind}.csv", newline="") as f:
+            rows = list(csv.reader(f))
+        assert rows[0] == ["t", "tau_r", "tau_l"]
+        assert rows[-1][1:] == ["", ""] and float(rows[1][0]) == 0.0
+        torques = [abs(float(v)) for row in rows[1:-1] for v in row[1:]]
+        assert torques and max(torques) <= 0.3
+        end = float(doc["window"]) if kind == "minimum_cost" else doc[kind]
+        assert float(rows[-1][0]) == pytest.approx(end)
+    assert (out / "bound.png").stat().st_size > 0
