@@ -261,10 +261,11 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     ref = _frame_rows(_reference(sc, t))
     # one column per node, (x, y, theta, v, omega, tau_R, tau_L, P, Q): a banded KKT system.
     # P >= e_p and Q >= |e3| (equal at the optimum); node 0's have no weight and no slack, and
-    # the last node's torques are never applied. Q >= |e3| is written two exact ways, chosen
-    # per node by the guess: Q >= +/- atan2(sin e3, cos e3) where |e3| < pi / 2 (regular at
-    # e3 = 0, where the robot settles), cos Q <= cos e3 (with Q >= 0) near +/- pi, where atan2
-    # jumps by 2 pi (a robot turning round) and cos is smooth.
+    # the last node's torques are never applied. Q >= |e3| is written one of two exact ways,
+    # chosen by the guess: Q >= +/- atan2(sin e3, cos e3), regular at e3 = 0 where the robot
+    # settles, unless the guess turns the robot round (|e3| >= pi / 2 somewhere); then
+    # cos Q <= cos e3 (with Q >= 0), smooth where atan2 jumps by 2 pi. (Mixing the two node by
+    # node converges too, but in several times more iterations on paper-offset.)
     W = ca.MX.sym("W", 9, n + 1)
     X, U, P, Q = W[:5, :], W[5:7, :-1], W[7, 1:], W[8, 1:]
     E = err(X, ca.DM(ref))[:, 1:]
@@ -279,9 +280,7 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     e_guess = np.asarray(err(x_init, ref))[:, 1:]
     p_guess = np.hypot(e_guess[0], e_guess[1])
     q_guess = np.abs(np.arctan2(e_guess[3], e_guess[2]))
-    near = ca.DM((q_guess < 0.5 * math.pi).astype(float)[None, :])
-    far = 1.0 - near
-    e3 = ca.atan2(E[3, :], E[2, :])
+    turns = bool(np.any(q_guess >= 0.5 * math.pi))
     j_guess = float(
         _running_cost(
             weights.position,
@@ -297,11 +296,11 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     g = ca.vertcat(
         ca.vec(defects),
         ca.vec(P**2 - E[0, :] ** 2 - E[1, :] ** 2),
-        ca.vec(near * (Q - e3) + far * (E[2, :] - ca.cos(Q))),
-        ca.vec(near * (Q + e3)),
+        *_heading_slack(ca, E, Q, turns),
     )
-    lbg = np.zeros(8 * n)
-    ubg = np.concatenate([np.zeros(5 * n), np.full(3 * n, np.inf)])
+    m = (2 if turns else 3) * n  # the inequalities
+    lbg = np.zeros(5 * n + m)
+    ubg = np.concatenate([np.zeros(5 * n), np.full(m, np.inf)])
     w = ca.vec(W)
     lb = np.full((9, n + 1), -np.inf)
     ub = np.full((9, n + 1), np.inf)
@@ -321,6 +320,14 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     X_opt, U_opt = cols[:, :5], cols[:-1, 5:7]
     value = float(ca.Function("J", [w], [J])(sol))
     return value, X_opt, U_opt
+
+
+def _heading_slack(ca, E, Q, turns: bool) -> list:
+    """Constraints (each >= 0) that make Q >= |e3| of the error rows E (e1, e2, cos e3, sin e3)."""
+    if turns:
+        return [ca.vec(E[2, :] - ca.cos(Q))]
+    e3 = ca.atan2(E[3, :], E[2, :])
+    return [ca.vec(Q - e3), ca.vec(Q + e3)]
 
 
 def _coarse_to_fine(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=False):
@@ -593,7 +600,7 @@ def minimum_cost(
         doubled = doubled_of(span, (value, states, torques))
     n = torques.shape[0]
     x2, u2 = _subdivided(ca, sc, states, torques, dt, 2)
-    value2, _, _ = _cost_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, w, True)
+    value2, _, _ = _cost_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, w)
 
     def relative_gap(tr):
         return abs(float(w.running(**_integrals(tr))) - value) / value
