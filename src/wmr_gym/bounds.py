@@ -19,9 +19,10 @@ kinematics, :mod:`wmr_gym.dynamics`) and the kernel's RK4 combination. The cost 
 h = dt / refine (the simulator's dt when ``refine`` = 1) and the kernel's sample rules: the
 trapezoid rule over node errors for the ITAE terms and the held torques for the energy, so its
 value is the kernel's cost of the same sequence. The time problems leave T free with h = T / N
-<= dt. IPOPT (bundled with CasADi) solves each problem from a closed-loop run of tuned gains; it
-returns a local optimum, which the replay through the kernel confirms as achieved and the
-comparison with the project's controllers checks as a bound.
+<= dt. IPOPT (bundled with CasADi) solves each problem from a closed-loop run of tuned gains
+(a cost problem first on 4 ms intervals, whose optimum starts the 1 ms one; ``exact`` from a
+least-cost replay); it returns a local optimum, which the replay through the kernel confirms as
+achieved and the comparison with the project's controllers checks as a bound.
 
 Every record carries a replay check: its torque sequence run through
 :func:`wmr_gym.simulate` in torque mode (the compiled kernel, not CasADi), with the difference of
