@@ -104,15 +104,21 @@ def test_a_short_window_cost_bound_is_below_every_controller_on_paper_origin():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", ["paper-origin", "circle"])
-def test_bounds_are_below_every_controller(scenario):
-    cost = bounds.minimum_cost(scenario, LIMIT)
+@pytest.mark.parametrize("scenario, window", [("paper-origin", None), ("circle", 2.0)])
+def test_bounds_are_below_every_controller(scenario, window):
+    # circle: the optimum keeps e_p of a few mm on the curve (centre of mass ahead of the axle),
+    # so its cost never settles and the window is given; any window's bound is a lower bound
+    cost = bounds.minimum_cost(scenario, LIMIT, window=window)
     band = bounds.minimum_time(scenario, LIMIT, guess=cost.residual.trajectory)
     for b in (cost, band):
         assert math.isfinite(b.value) and b.value > 0
         assert b.residual.end_state < 1e-6
     assert cost.residual.value < 1e-4 and band.residual.value == 0.0
-    assert abs(cost.convergence.get("window_change", 0.0)) < bounds.WINDOW_CHANGE
+    assert cost.convergence["relative_change"] < 1e-3
+    if window is None:
+        assert abs(cost.convergence["window_change"]) < bounds.WINDOW_CHANGE
+    else:  # doubling the window at least doubles the bound: the ITAE keeps growing
+        assert cost.convergence["value_doubled"] > 2.0 * cost.value
     for label, metrics, c in _scores(scenario):
         assert cost.value <= c, label
         assert band.value <= metrics["settling_time_tracking"], label
