@@ -180,6 +180,16 @@ PERF_ENV_KEYS = {
     "vector_env_steps_per_s",
     "vector_physics_steps_per_s",
     "vector_target_env_steps_per_s",
+    "sb3",
+}
+PERF_SB3_KEYS = {
+    "num_envs",
+    "dummy_vec_env_steps_per_s",
+    "wmr_vec_env_steps_per_s",
+    "ratio",
+    "ratio_target",
+    "compiled_decision_env_steps_per_s",
+    "ratio_ceiling",
 }
 
 
@@ -190,7 +200,16 @@ def test_perf_json_reports_every_figure_as_a_finite_positive_number(capsys):
     assert set(doc) == PERF_KEYS and set(doc["envs"]) == PERF_ENV_KEYS
     rates = doc["rollout_robot_steps_per_s"]
     assert set(rates) == {"1", "16", "256"}
+    sb3 = doc["envs"].pop("sb3")  # None without the rl extra
     numbers = [*rates.values(), doc["simulate_paper_origin_s"], *doc["envs"].values()]
+    if sb3 is not None:
+        assert set(sb3) == PERF_SB3_KEYS and sb3["num_envs"] == 8 and sb3["ratio_target"] == 5.0
+        numbers += sb3.values()
+        dummy = sb3["dummy_vec_env_steps_per_s"]
+        assert sb3["ratio"] == pytest.approx(sb3["wmr_vec_env_steps_per_s"] / dummy, rel=1e-12)
+        assert sb3["ratio_ceiling"] == pytest.approx(
+            sb3["compiled_decision_env_steps_per_s"] / dummy, rel=1e-12
+        )
     assert all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in numbers)
     # what the figures are about, from the README: paper-origin is 20 s at dt = 1 ms; an env step
     # is 10 physics steps of 1 ms; the vector env runs 256 envs; the README's targets

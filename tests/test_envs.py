@@ -432,6 +432,33 @@ def test_vector_env_rejects_non_finite_actions_and_bad_shapes():
         envs.step(np.zeros((3, 2)))
 
 
+def test_step_all_is_same_step_autoreset_and_refuses_while_a_member_waits_for_its_restart():
+    lean = WMRVectorEnv(2, "torque", max_position_error=0.05)
+    gym_style = WMRVectorEnv(2, "torque", max_position_error=0.05)
+    lean.reset(seed=0)
+    gym_style.reset(seed=0)
+    push = np.array([[1.0, 1.0], [0.0, 0.0]])  # member 0 drives off and is lost
+    for _ in range(50):
+        obs, rewards, dones = lean.step_all(push)
+        obs_g, rewards_g, terminated, truncated, _ = gym_style.step(push)
+        np.testing.assert_array_equal(obs, obs_g)
+        np.testing.assert_array_equal(rewards, rewards_g.astype(np.float32))
+        assert rewards.dtype == np.float32
+        np.testing.assert_array_equal(dones, terminated | truncated)
+        if lean.restart_pending:
+            break
+    assert dones.tolist() == [True, False]
+    assert [f.tolist() for f in lean.ended_flags()] == [[True, False], [False, False]]
+    assert list(lean.ended_metrics()) == [0] and lean.ended_metrics()[0]["diverged"]
+    with pytest.raises(RuntimeError, match="restart_ended"):
+        lean.step_all(push)
+    assert lean.restart_ended().tolist() == [0] and not lean.restart_pending
+    gym_style.step(push)  # its next step restarts member 0 (and steps member 1)
+    np.testing.assert_array_equal(lean.observations[0], gym_style.observations[0])
+    with pytest.raises(ValueError, match=r"shape \(2, 2\), got \(3, 2\)"):
+        lean.step_all(np.zeros((3, 2)))
+
+
 def test_record_episode_statistics_and_time_limit_wrappers():
     env = RecordEpisodeStatistics(TimeLimit(WMREnv("backstepping"), max_episode_steps=30))
     env.reset(seed=0)

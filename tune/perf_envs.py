@@ -4,7 +4,8 @@ In one process: the time per ``step`` of ``gymnasium.make("wmr_gym/WMRTorque-v0"
 steps inside) against ``gymnasium.make("CartPole-v1")``, both with their default wrappers, and the
 env-steps per second of the native vector env at 256 envs (each env-step is 10 physics steps).
 With the ``rl`` extra, also the env-steps per second of SB3's ``DummyVecEnv`` over 8
-``gym.make`` copies of WMRTorque-v0 and of :class:`wmr_gym.sb3.WMRVecEnv` with 8 envs.
+``gym.make`` copies of WMRTorque-v0 and of :class:`wmr_gym.sb3.WMRVecEnv` with 8 envs, and of
+that VecEnv's one compiled call per step alone (the most any Python wrapper around it can reach).
 Targets (README): WMRTorque step <= 1.0x a CartPole step; vector env >= 1e6 env-steps/s;
 WMRVecEnv >= 5x DummyVecEnv.
 """
@@ -109,11 +110,15 @@ def measure_sb3(repeats: int = 5) -> dict | None:
     for vec in (dummy, batch):
         vec.seed(0)
         vec.reset()
+    best["kernel"] = float("inf")
     for round_ in range(repeats + 1):  # round 0 warms up
         for name, vec in (("dummy", dummy), ("batch", batch)):
             t = _seconds_per_vec_step(vec, actions, steps)
             if round_:
                 best[name] = min(best[name], t)
+        t = _seconds_per_compiled_decision(batch, steps)
+        if round_:
+            best["kernel"] = min(best["kernel"], t)
     dummy.close()
     batch.close()
     rates = {name: SB3_ENVS / t for name, t in best.items()}
@@ -123,7 +128,23 @@ def measure_sb3(repeats: int = 5) -> dict | None:
         "wmr_vec_env_steps_per_s": rates["batch"],
         "ratio": rates["batch"] / rates["dummy"],
         "ratio_target": SB3_RATIO_TARGET,
+        "compiled_decision_env_steps_per_s": rates["kernel"],
+        "ratio_ceiling": rates["kernel"] / rates["dummy"],
     }
+
+
+def _seconds_per_compiled_decision(batch, steps: int) -> float:
+    """Mean wall time of the one compiled call of a WMRVecEnv step (every robot's decision:
+    kernel, observation, rewards), without any Python around it: the ceiling of any wrapper.
+    ``steps`` stays below the horizon of paper-origin's episodes, so that no episode ends."""
+    batch.reset()
+    decide = batch.venv._robots._step  # the bound compiled call that step_wait makes
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        decide()
+    elapsed = time.perf_counter() - t0
+    batch.reset()
+    return elapsed / steps
 
 
 def format_envs(result: dict) -> list[str]:
@@ -157,5 +178,7 @@ def format_envs(result: dict) -> list[str]:
             f"  wmr_gym.sb3.WMRVecEnv {sb3['wmr_vec_env_steps_per_s'] / 1e3:8.1f} k env-steps/s "
             f"({ratio:.2f}x; target >= {sb3['ratio_target']:g}x: "
             f"{verdict(ratio >= sb3['ratio_target'])})",
+            f"  its compiled call alone {sb3['compiled_decision_env_steps_per_s'] / 1e3:6.1f} k "
+            f"env-steps/s ({sb3['ratio_ceiling']:.2f}x: the ceiling of any Python wrapper)",
         ]
     return lines

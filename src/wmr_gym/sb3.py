@@ -24,7 +24,6 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from .envs.vector_env import WMRVectorEnv
-from .metrics import METRIC_NAMES
 
 PER_MEMBER_ATTRIBUTES = ("scenario",)  # get_attr answers these member by member
 
@@ -58,7 +57,6 @@ class WMRVecEnv(VecEnv):
         self._gains_names = (
             self.venv.config.gains_class.names() if self.venv.config.gains_mode else ()
         )
-        self._started = False
 
     # --- SB3's VecEnv interface ---------------------------------------------------------------
 
@@ -74,33 +72,40 @@ class WMRVecEnv(VecEnv):
         if any(o != options[0] for o in options):
             raise ValueError("WMRVecEnv applies one set of reset options to every member")
         obs, info = self.venv.reset(seed=seed, options=option)
-        self.reset_infos = self._infos(None)
+        self.reset_infos = self._reset_infos()
         self._reset_seeds()
         self._reset_options()
-        self._started = True
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self.actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
-        obs, rewards, terminated, truncated, info = self.venv.step(self.actions)
-        dones = terminated | truncated
-        time_limit = (truncated & ~terminated).tolist()
-        infos = self._infos(info)
-        for out, cut in zip(infos, time_limit, strict=True):
-            out["TimeLimit.truncated"] = cut
-        if dones.any():
-            ended = self.venv.restart_ended()
-            for i in ended:
-                infos[i]["terminal_observation"] = obs[i]
-            obs = self.venv.observations
-            reset_infos = self._infos(None)
-            for i in ended:  # the reset's info, as DummyVecEnv keeps it
-                self.reset_infos[i] = reset_infos[i]
-        return obs, rewards.astype(np.float32), dones, infos
+        venv = self.venv
+        actions = self.actions
+        if not isinstance(actions, np.ndarray):
+            actions = np.asarray(actions)
+        obs, rewards, dones = venv.step_all(actions)
+        if not venv.restart_pending:  # the common step: no episode ended, so none diverged
+            infos = [{"diverged": False, "TimeLimit.truncated": False} for _ in range(len(dones))]
+            self._add_gains(infos)
+            return obs, rewards, dones, infos
+        terminated, truncated = venv.ended_flags()
+        infos = [
+            {"diverged": d, "TimeLimit.truncated": cut}
+            for d, cut in zip(terminated.tolist(), (truncated & ~terminated).tolist(), strict=True)
+        ]
+        self._add_gains(infos)
+        for i, metrics in venv.ended_metrics().items():
+            infos[i]["metrics"] = metrics
+        ended = venv.restart_ended()  # same-step autoreset
+        for i in ended:
+            infos[i]["terminal_observation"] = obs[i]
+        obs = venv.observations
+        reset_infos = self._reset_infos()
+        for i in ended:  # the reset's info, as DummyVecEnv keeps it
+            self.reset_infos[i] = reset_infos[i]
+        return obs, rewards, dones, infos
 
     def close(self) -> None:
         self.venv.close()
@@ -156,23 +161,15 @@ class WMRVecEnv(VecEnv):
                 f"configuration); give indices=None, got {indices!r}"
             )
 
-    def _infos(self, info: dict[str, Any] | None) -> list[dict[str, Any]]:
-        """One info dict per member, as the single env gives it, from the vector env's ``info``
-        of a step (None: a reset's, all members)."""
-        if info is None:
-            infos: list[dict[str, Any]] = [{"diverged": False} for _ in range(self.num_envs)]
-        else:
-            infos = [{"diverged": d} for d in info["diverged"].tolist()]
+    def _reset_infos(self) -> list[dict[str, Any]]:
+        """One info dict per member, as the single env's ``reset`` gives it."""
+        infos: list[dict[str, Any]] = [{"diverged": False} for _ in range(self.num_envs)]
+        self._add_gains(infos)
+        return infos
+
+    def _add_gains(self, infos: list[dict[str, Any]]) -> None:
+        """Gains mode: each member's gains in force by name, into its info."""
         if self._gains_names:
             rows = self.venv.gains_in_force.tolist()
             for out, row in zip(infos, rows, strict=True):
                 out["gains"] = dict(zip(self._gains_names, row, strict=True))
-        if info is not None and "metrics" in info:
-            metrics = info["metrics"]
-            for i in np.flatnonzero(info["_metrics"]):
-                out = infos[i]
-                out["metrics"] = {
-                    name: bool(metrics[name][i]) if name == "diverged" else float(metrics[name][i])
-                    for name in METRIC_NAMES
-                }
-        return infos

@@ -29,7 +29,9 @@ from .core import (
     resolve_scenarios,
     start_posture,
 )
-from .observation import observation_names, observation_space
+from .observation import FLAG, VALUE, observation_names, observation_space
+
+_TERMINATED, _TRUNCATED, _REWARD = FLAG.terminated, FLAG.truncated, VALUE.reward
 
 # From this many envs on, the threaded kernel beats the single-threaded one (thread start-up).
 PARALLEL_MIN_ENVS = 16
@@ -138,7 +140,9 @@ class WMRVectorEnv(VectorEnv):
             imperfect=self.scenario_set is not None,
         )
         self._rngs: list[np.random.Generator] | None = None
-        self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._action_shape = (self.num_envs, k)
+        self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)  # members to restart
+        self._restart_pending = False  # whether _prev_done holds a True
         self._all = np.ones(self.num_envs, dtype=np.bool_)
         self._started = False
         self._renderer = None
@@ -219,6 +223,7 @@ class WMRVectorEnv(VectorEnv):
         r.reset_members(slice(None), postures)
         r.observe()
         self._prev_done[:] = False
+        self._restart_pending = False
         self._started = True
         if self.render_mode is not None:
             self._trail = np.zeros((self.num_envs, r.n_decisions + 1, 2))
@@ -231,18 +236,19 @@ class WMRVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        shape = (self.num_envs, self.config.action_size)
+        shape = self._action_shape
         if np.shape(actions) != shape:
             raise ValueError(f"actions must have shape {shape}, got {np.shape(actions)}")
         r = self._robots
-        restart = self._prev_done
-        any_restart = bool(restart.any())
-        active = ~restart
-        if any_restart:
+        if self._restart_pending:
+            restart = self._prev_done
+            active = ~restart
             r.check_actions(actions, active)  # before any restart draws from the generators
             self._restart(np.flatnonzero(restart))
-        ended = r.step(actions, active)
-        rewards = r.value("reward").copy()
+            ended = r.step(actions, active)
+        else:  # every member acts
+            ended = r.step(actions)
+        self._close_step()
         terminated = r.flag("terminated").copy()
         truncated = r.flag("truncated").copy()
         info = self._info(terminated.copy())
@@ -255,12 +261,54 @@ class WMRVectorEnv(VectorEnv):
                 metrics[f"_{name}"] = done.copy()
             info["metrics"] = metrics
             info["_metrics"] = done
-        self._prev_done = terminated | truncated
+        return r.obs.copy(), r.value("reward").copy(), terminated, truncated, info
+
+    def step_all(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One decision of every member under same-step autoreset, with SB3's results: the lean
+        step of :class:`wmr_gym.sb3.WMRVecEnv`. No member may be waiting for its restart (call
+        :meth:`restart_ended` after a step that ended an episode), and no info is built.
+
+        ``actions`` is a (num_envs, k) array. Returns fresh arrays: observations
+        (num_envs, n_obs) float32, rewards float32 and dones (terminated or truncated); when
+        :attr:`restart_pending`, :meth:`ended_flags` and :meth:`ended_metrics` tell the rest.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self._restart_pending:
+            raise RuntimeError("members wait for their restart; call restart_ended() first")
+        if actions.shape != self._action_shape:
+            raise ValueError(f"actions must have shape {self._action_shape}, got {actions.shape}")
+        self._robots.step(actions)
+        done = self._close_step()
+        ep = self._robots.episodes
+        return ep.obs.copy(), ep.values[:, _REWARD].astype(np.float32), done.copy()
+
+    def _close_step(self) -> np.ndarray:
+        """After a step: which members restart next (terminated or truncated, returned), and
+        the render trail."""
+        flags = self._robots.episodes.flags
+        done = flags[:, _TERMINATED] | flags[:, _TRUNCATED]
+        self._prev_done = done
+        self._restart_pending = np.count_nonzero(done) > 0  # faster than any() on 8 members
         if self.render_mode is not None:
             rows_index = np.arange(self.num_envs)
-            self._trail[rows_index, self._trail_len] = r.state[:, POSITION]
+            self._trail[rows_index, self._trail_len] = self._robots.state[:, POSITION]
             self._trail_len += 1
-        return r.obs.copy(), rewards, terminated, truncated, info
+        return done
+
+    def ended_flags(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the last step's (terminated, truncated) flags, (num_envs,) bool each."""
+        r = self._robots
+        return r.flag("terminated").copy(), r.flag("truncated").copy()
+
+    def ended_metrics(self) -> dict[int, dict[str, float | bool]]:
+        """``{member: metrics}`` of the episodes that ended (terminated or at the horizon) on the
+        last step, each as ``WMREnv``'s ``info["metrics"]``; read it before
+        :meth:`restart_ended`."""
+        r = self._robots
+        ended = r.flag("terminated") | r.flag("at_horizon")
+        rows = r.episodes.metrics
+        return {int(i): metrics_to_dict(rows[i]) for i in np.flatnonzero(ended)}
 
     def _restart(self, members: np.ndarray) -> None:
         """New episodes for ``members`` (indices), drawing from their generators as the single
@@ -294,10 +342,17 @@ class WMRVectorEnv(VectorEnv):
             r = self._robots
             r.observe()  # the others' observations are recomputed unchanged
             self._prev_done[:] = False
+            self._restart_pending = False
             if self.render_mode is not None:
                 self._trail[members, 0] = r.state[members, POSITION]
                 self._trail_len[members] = 1
         return members
+
+    @property
+    def restart_pending(self) -> bool:
+        """Whether an episode ended on the last step (its member restarts on the next ``step``,
+        or now by :meth:`restart_ended`)."""
+        return self._restart_pending
 
     @property
     def episode_steps(self) -> int:
