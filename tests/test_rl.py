@@ -14,6 +14,7 @@ import wmr_gym
 pytest.importorskip("stable_baselines3")
 
 from tune import cli  # noqa: E402
+from tune.rl import config  # noqa: E402
 from tune.rl import train_command  # noqa: E402
 from tune.rl.policy import policy_from_files  # noqa: E402
 from wmr_gym.policies import run_policy  # noqa: E402
@@ -36,8 +37,10 @@ def test_each_algorithm_trains_on_the_batch_vec_env_and_is_scored(algo, env, tmp
     )
     out = tmp_path / "run"
     argv = ["rl", "train", "--algo", algo, "--env", env, "--timesteps", "2000", "--seed", "1"]
-    assert cli.main([*argv, "--n-envs", "4", "--out", str(out), "--no-progress"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == sorted(train_command.OUTPUTS)
+    argv += ["--n-envs", "4", "--validation-variants", "2", "--out", str(out), "--no-progress"]
+    assert cli.main(argv) == 0
+    chosen = (train_command.VALIDATION_FILE,) if config.EVAL_EVERY[env] else ()
+    assert sorted(p.name for p in out.iterdir()) == sorted((*train_command.OUTPUTS, *chosen))
 
     with open(out / "train.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -84,6 +87,46 @@ def test_rl_evaluate_prints_run_policys_metrics(tmp_path, capsys):
     with open(tmp_path / "t.csv", newline="") as f:
         rows = list(csv.reader(f))
     assert rows[0][:2] == ["t", "x"] and len(rows) == 1 + 200  # 20 s of 0.1 s decisions
+
+
+def test_gains_policy_starts_as_the_centre_gains_and_the_best_validation_checkpoint_is_saved(
+    tmp_path,
+):
+    from tune.rl.train import train
+    from wmr_gym.policies import FixedGains
+
+    centre = wmr_gym.BacksteppingGains.paper()
+    result = train(
+        "ppo",
+        "gains",
+        controller="backstepping",
+        scenario_set="nominal",
+        timesteps=1024,
+        seed=0,
+        n_envs=2,
+        centre=centre,
+        progress=False,
+        overrides={**SHORT["ppo"], "learning_rate": 3e-3},  # large steps: the policy moves
+        eval_every=512,
+        validation_variants=2,
+    )
+    rows = result.validation_rows
+    assert [r[0] for r in rows] == [0, 512, 1024]  # the initial policy is scored too
+    variants = wmr_gym.ScenarioSet("nominal", "train", config.VALIDATION_SET_SEED).draw(2)
+    fixed = [run_policy(FixedGains(centre), v, "backstepping", torque_limit=0.3) for v in variants]
+    # the zero action head: the initial schedule is exactly the centre's fixed gains
+    assert rows[0][1] == float(np.median([r.metrics["itae_position"] for r in fixed]))
+    assert len({r[1] for r in rows}) > 1  # training moved the policy
+    selection = result.policy_doc["selection"]
+    best = min(rows, key=lambda r: (r[3], r[1]))
+    assert selection["best_timesteps"] == best[0] and [r[4] for r in rows][0] == 1
+    assert selection["best_median_itae_position"] == best[1]
+    assert selection["initial_median_itae_position"] == rows[0][1]
+    train_command.write_outputs(tmp_path, result)
+    assert (tmp_path / train_command.VALIDATION_FILE).exists()
+    policy, _ = policy_from_files(tmp_path / "model.zip")  # the saved model is the best one
+    again = [run_policy(policy, v, "backstepping", torque_limit=0.3) for v in variants]
+    assert float(np.median([r.metrics["itae_position"] for r in again])) == best[1]
 
 
 @pytest.mark.parametrize(

@@ -81,9 +81,26 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     },
 }
 
-# Gains mode: SB3's orthogonal initialisation (gain 0.01 on the action layer) makes the initial
-# mean action about 0, the centre's gains, so that the schedule starts at the tuned controller.
-GAINS_MODE_CHANGES: dict[str, dict[str, Any]] = {"policy_kwargs": {"ortho_init": True}}
+# Gains mode (PPO): the action head starts at zero (tune.rl.train), so that the initial
+# deterministic schedule is exactly the centre's gains, the tuned controller; plain Gaussian
+# exploration of std exp(-3) = 0.05 in action units (0.005 in normalised gain coordinates),
+# since gSDE's noise, scaled by 256 ReLU features, saturates the action box at the zoo's
+# log_std_init; and the zoo's learning rate, 3e-5 (ten times smaller than for torques): the tuned
+# gains are a sharp optimum, which large steps leave.
+GAINS_MODE_CHANGES: dict[str, Any] = {
+    "learning_rate": 3e-5,
+    "use_sde": False,
+    "policy_kwargs": {"log_std_init": -3.0},
+}
+
+# Checkpoint selection: every EVAL_EVERY steps of training (and before the first), the
+# deterministic policy runs on VALIDATION_VARIANTS variants of the training set's training split
+# drawn with another set seed, VALIDATION_SET_SEED (fresh lines and sinusoids: no training
+# episode's variant and no held-out one); the checkpoint of lowest median ITAE of position
+# there is the one saved. 0 turns it off (the last checkpoint is saved).
+VALIDATION_SET_SEED = 1
+VALIDATION_VARIANTS = 32
+EVAL_EVERY = {"gains": 10_000, "torque": 0}
 
 N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
 

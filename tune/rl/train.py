@@ -8,6 +8,7 @@ kernel's metrics and drives the progress bar.
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 from dataclasses import dataclass, field
@@ -20,11 +21,14 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNorma
 from tqdm import tqdm
 
 from wmr_gym.controllers import Gains
+from wmr_gym.policies import run_policy
 from wmr_gym.sb3 import WMRVecEnv
+from wmr_gym.scenario_sets import ScenarioSet
+from wmr_gym.scenarios import Scenario
 
 from . import config
 from .algos import make_model
-from .policy import CubicTorques, GainsMap, ObsNormalization
+from .policy import CubicTorques, GainsMap, ObsNormalization, SB3Policy
 from .reward import TrackingReward
 
 LOG_COLUMNS = (
@@ -35,6 +39,13 @@ LOG_COLUMNS = (
     "final_position_error",
     "itae_position",
     "diverged",
+)
+VALIDATION_COLUMNS = (
+    "timesteps",
+    "median_itae_position",
+    "median_final_position_error",
+    "diverged",
+    "best",
 )
 
 
@@ -102,15 +113,102 @@ class TrainLog(BaseCallback):
             self._bar = None
 
 
+def normalization_of(normalized: VecNormalize) -> ObsNormalization:
+    """A copy of ``VecNormalize``'s observation map as it stands."""
+    rms = normalized.obs_rms
+    return ObsNormalization(
+        rms.mean.astype(np.float64),
+        rms.var.astype(np.float64),
+        normalized.clip_obs,
+        normalized.epsilon,
+    )
+
+
+def validation_score(policy: SB3Policy, controller: str, eval_kwargs: dict, variants: list):
+    """(median ITAE of position [m s^2], median final position error [m], diverged count) of
+    ``policy`` over ``variants``, each run by the one evaluation path."""
+    runs = [run_policy(policy, v, controller, **eval_kwargs).metrics for v in variants]
+    return (
+        float(np.median([m["itae_position"] for m in runs])),
+        float(np.median([m["final_position_error"] for m in runs])),
+        int(sum(m["diverged"] for m in runs)),
+    )
+
+
+class BestOnValidation(BaseCallback):
+    """Every ``every`` steps, and before the first, scores the deterministic policy (with the
+    observation normalisation of that moment and the action map) on the validation ``variants``
+    and keeps a copy of the policy's parameters and normalisation at the lowest median ITAE of
+    position (a diverged run counts first: fewer divergences always win). ``rows`` holds one
+    :data:`VALIDATION_COLUMNS` row per evaluation."""
+
+    def __init__(
+        self,
+        every: int,
+        variants: list[Scenario],
+        controller: str,
+        eval_kwargs: dict,
+        normalized: VecNormalize,
+        action_map: Any,
+    ):
+        super().__init__()
+        self.every = every
+        self.variants = variants
+        self.controller = controller
+        self.eval_kwargs = eval_kwargs
+        self.normalized = normalized
+        self.action_map = action_map
+        self.rows: list[tuple] = []
+        self.best: tuple[tuple[int, float], int, dict, ObsNormalization] | None = None
+        self._next = 0
+
+    def _evaluate(self) -> None:
+        norm = normalization_of(self.normalized)
+        policy = SB3Policy(self.model, norm, self.action_map)
+        itae, error, diverged = validation_score(
+            policy, self.controller, self.eval_kwargs, self.variants
+        )
+        key = (diverged, itae)
+        better = self.best is None or key < self.best[0]
+        if better:
+            state = copy.deepcopy(self.model.policy.state_dict())
+            self.best = (key, int(self.num_timesteps), state, norm)
+        self.rows.append((int(self.num_timesteps), itae, error, diverged, int(better)))
+        self._next = self.num_timesteps + self.every
+
+    def _on_training_start(self) -> None:
+        self._evaluate()  # the initial policy competes too
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._evaluate()
+        return True
+
+    def restore_best(self) -> tuple[int, ObsNormalization]:
+        """Load the best parameters into the model; returns their timesteps and normalisation."""
+        _, timesteps, state, norm = self.best
+        self.model.policy.load_state_dict(state)
+        return timesteps, norm
+
+
+def zero_action_head(model: Any) -> None:
+    """PPO: the policy's mean-action layer starts at zero weights and bias, so that its initial
+    deterministic action is 0 for every observation (gains mode: the centre's gains)."""
+    head = model.policy.action_net
+    torch.nn.init.zeros_(head.weight)
+    torch.nn.init.zeros_(head.bias)
+
+
 @dataclass
 class TrainResult:
-    """A finished training run: the model, what ``policy.json`` holds, the episode log and the
-    wall time [s]."""
+    """A finished training run: the model (the best on validation when that ran), what
+    ``policy.json`` holds, the episode log, the validation log and the wall time [s]."""
 
     model: Any
     policy_doc: dict[str, Any]
     rows: list[tuple] = field(default_factory=list)
     wall_time_s: float = 0.0
+    validation_rows: list[tuple] = field(default_factory=list)
 
 
 def train(
@@ -125,12 +223,16 @@ def train(
     centre: Gains | None = None,
     progress: bool = True,
     overrides: dict[str, Any] | None = None,
+    eval_every: int | None = None,
+    validation_variants: int = config.VALIDATION_VARIANTS,
 ) -> TrainResult:
     """Train ``algo`` for ``timesteps`` env-steps on ``n_envs`` robots of the fair configuration
     of ``env`` ("torque" or "gains"; ``controller`` and the schedule's ``centre`` gains in gains
     mode) on the training split of ``scenario_set``, seeded by ``seed``; ``overrides`` replace
     hyperparameters of :data:`tune.rl.config.HYPERPARAMETERS` (the smoke tests shorten the
-    warm-up)."""
+    warm-up). Every ``eval_every`` steps (default :data:`tune.rl.config.EVAL_EVERY` of the
+    mode; 0: never) the policy is scored on ``validation_variants`` validation variants
+    (:class:`BestOnValidation`) and the best checkpoint is the one returned."""
     torch.set_num_threads(1)  # a small MLP: threads only contend with the kernel and others
     kwargs = config.env_kwargs(env, controller=controller, scenario_set=scenario_set)
     venv = WMRVecEnv(n_envs, **kwargs)
@@ -145,27 +247,53 @@ def train(
         wrapped = MappedActions(venv, action_map)
     normalized = VecNormalize(VecMonitor(wrapped), norm_obs=True, norm_reward=True, gamma=gamma)
     changes = dict(overrides or {})
-    if env == "gains" and algo == "ppo":  # SAC and TD3 initialise their networks their own way
-        policy = {
+    zero_head = env == "gains" and algo == "ppo"  # SAC and TD3 initialise their own way
+    if zero_head:
+        gains_changes = config.GAINS_MODE_CHANGES
+        changes = {**{k: v for k, v in gains_changes.items() if k != "policy_kwargs"}, **changes}
+        changes["policy_kwargs"] = {
             **config.HYPERPARAMETERS[algo]["policy_kwargs"],
+            **gains_changes["policy_kwargs"],
             **changes.get("policy_kwargs", {}),
         }
-        changes["policy_kwargs"] = {**policy, **config.GAINS_MODE_CHANGES["policy_kwargs"]}
     model = make_model(algo, normalized, seed, changes)
-    log = TrainLog(timesteps, progress)
+    if zero_head:
+        zero_action_head(model)
+    callbacks: list[BaseCallback] = [TrainLog(timesteps, progress)]
+    every = config.EVAL_EVERY[env] if eval_every is None else eval_every
+    eval_kwargs = config.eval_kwargs(kwargs)
+    if every > 0:
+        variants = ScenarioSet(scenario_set, "train", config.VALIDATION_SET_SEED).draw(
+            validation_variants
+        )
+        callbacks.append(
+            BestOnValidation(
+                every, variants, kwargs["controller"], eval_kwargs, normalized, action_map
+            )
+        )
     start = time.perf_counter()
     try:
-        model.learn(total_timesteps=timesteps, callback=log)
+        model.learn(total_timesteps=timesteps, callback=callbacks)
     finally:
-        log.close()
+        callbacks[0].close()
     wall = time.perf_counter() - start
-    rms = normalized.obs_rms
-    norm = ObsNormalization(
-        rms.mean.astype(np.float64),
-        rms.var.astype(np.float64),
-        normalized.clip_obs,
-        normalized.epsilon,
-    )
+    norm = normalization_of(normalized)
+    selection: dict[str, Any] | None = None
+    validation_rows: list[tuple] = []
+    if every > 0:
+        chooser = callbacks[1]
+        best_timesteps, norm = chooser.restore_best()
+        validation_rows = chooser.rows
+        selection = {
+            "criterion": "lowest median ITAE of position on the validation variants",
+            "split": "train",
+            "set_seed": config.VALIDATION_SET_SEED,
+            "variants": validation_variants,
+            "eval_every": every,
+            "best_timesteps": best_timesteps,
+            "best_median_itae_position": chooser.best[0][1],
+            "initial_median_itae_position": chooser.rows[0][1],
+        }
     doc = {
         "algo": algo,
         "env": env,
@@ -175,13 +303,15 @@ def train(
         "seed": seed,
         "n_envs": n_envs,
         "env_kwargs": kwargs,
-        "eval_kwargs": config.eval_kwargs(kwargs),
+        "eval_kwargs": eval_kwargs,
         "zoo_entry": config.ZOO_ENTRY[algo],
         "overrides": changes,
+        "zero_action_head": zero_head,
+        "selection": selection,
         "wall_time_s": wall,
         "normalization": norm.to_dict(),
         "action_map": action_map.to_dict(),
         "centre_gains": None if centre is None else centre.to_dict(),
     }
     normalized.close()
-    return TrainResult(model, doc, log.rows, wall)
+    return TrainResult(model, doc, callbacks[0].rows, wall, validation_rows)

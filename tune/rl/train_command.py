@@ -4,7 +4,10 @@ Outputs (each written atomically; an interrupt during the writes lets them finis
 with status 130): ``model.zip`` (SB3's), ``policy.json`` (the settings, the observation
 normalisation statistics and the action map, :mod:`tune.rl.policy`), ``train.csv`` (one row per
 training episode: timesteps, return of the training reward, length, the kernel's final position
-error [m], ITAE of position [m s^2], diverged) and ``train.png``. Bad input, and an ``--out`` that
+error [m], ITAE of position [m s^2], diverged), ``train.png`` and, when checkpoints were chosen on
+the validation variants (``--eval-every``), ``validation.csv`` (one row per evaluation:
+timesteps, median ITAE of position, median final position error, diverged runs, whether it was
+the best so far). Bad input, and an ``--out`` that
 cannot be written, exit with status 2 before any training; the folder is locked while training.
 """
 
@@ -35,6 +38,8 @@ MAX_TIMESTEPS = 100_000_000
 MAX_ENVS = 1024
 MAX_SEED = 2**32 - 1  # SB3 seeds numpy's legacy global generator, which takes 32 bits
 OUTPUTS = ("model.zip", "policy.json", "train.csv", "train.png")
+VALIDATION_FILE = "validation.csv"  # with checkpoint selection only
+MAX_VALIDATION_VARIANTS = 1000
 
 
 def _int_in(name: str, low: int, high: int):
@@ -84,6 +89,24 @@ def add_parser(sub) -> None:
         metavar="N",
         help=f"robots in the batch (default {config.N_ENVS})",
     )
+    p.add_argument(
+        "--eval-every",
+        type=_int_in("--eval-every", 0, MAX_TIMESTEPS),
+        default=None,
+        metavar="N",
+        help="score the policy on the validation variants every N steps and before the first, "
+        "and save the best checkpoint; 0: save the last (default: "
+        + ", ".join(f"{k} {v}" for k, v in config.EVAL_EVERY.items())
+        + ")",
+    )
+    p.add_argument(
+        "--validation-variants",
+        type=_int_in("--validation-variants", 1, MAX_VALIDATION_VARIANTS),
+        default=config.VALIDATION_VARIANTS,
+        metavar="N",
+        help=f"validation variants (default {config.VALIDATION_VARIANTS}; training split, set "
+        f"seed {config.VALIDATION_SET_SEED})",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -121,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
             n_envs=args.n_envs,
             centre=centre,
             progress=not args.no_progress,
+            eval_every=args.eval_every,
+            validation_variants=args.validation_variants,
         )
         with _deferred_interrupt():
             write_outputs(out, result)
@@ -131,19 +156,30 @@ def run(args: argparse.Namespace) -> int:
     if rows:
         error = float(np.median([r[4] for r in rows]))
         print(f"last {len(rows)} training episodes: median final position error {error:.4g} m")
-    print(f"wrote {', '.join(OUTPUTS)} to {out}")
+    selection = result.policy_doc["selection"]
+    written = list(OUTPUTS)
+    if selection is not None:
+        written.append(VALIDATION_FILE)
+        print(
+            f"validation: median ITAE {selection['best_median_itae_position']:.4g} at "
+            f"{selection['best_timesteps']} steps (initial policy "
+            f"{selection['initial_median_itae_position']:.4g}); that checkpoint is saved"
+        )
+    print(f"wrote {', '.join(written)} to {out}")
     return 0
 
 
 def write_outputs(out: Path, result) -> None:
     """The four outputs; earlier ones of the folder are removed first, so that none of another
     run stays beside them."""
-    from .train import LOG_COLUMNS
+    from .train import LOG_COLUMNS, VALIDATION_COLUMNS
 
     text = policy_text(result.policy_doc)  # checked before anything is written
-    for name in OUTPUTS:
+    for name in (*OUTPUTS, VALIDATION_FILE):
         (out / name).unlink(missing_ok=True)
     report.write_csv(out / "train.csv", LOG_COLUMNS, result.rows)
+    if result.validation_rows:
+        report.write_csv(out / VALIDATION_FILE, VALIDATION_COLUMNS, result.validation_rows)
     plot_training(out / "train.png", result.rows, result.policy_doc)
     write_atomic_text(out / POLICY_FILE, lambda f: f.write(text))
     write_atomic_with(out / "model.zip", lambda tmp: result.model.save(tmp))
