@@ -83,9 +83,9 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
 
 # Gains mode (PPO): the action head starts at zero (tune.rl.train), so that the initial
 # deterministic schedule is exactly the centre's gains, the tuned controller; plain Gaussian
-# exploration of std exp(-3) = 0.05 in action units (0.005 in normalised gain coordinates),
-# since gSDE's noise, scaled by 256 ReLU features, saturates the action box at the zoo's
-# log_std_init; and the zoo's learning rate, 3e-5 (ten times smaller than for torques): the tuned
+# exploration of std exp(-3) = 0.05 in action units (0.005 in normalised gain coordinates), less
+# than gSDE at log_std_init -2 gave the first configuration, whose exploration cost more than its
+# schedule gained; and the zoo's learning rate, 3e-5 (a tenth of the torque policies'): the tuned
 # gains are a sharp optimum, which large steps leave.
 GAINS_MODE_CHANGES: dict[str, Any] = {
     "learning_rate": 3e-5,
