@@ -14,8 +14,7 @@ import wmr_gym
 pytest.importorskip("stable_baselines3")
 
 from tune import cli  # noqa: E402
-from tune.rl import config  # noqa: E402
-from tune.rl import train_command  # noqa: E402
+from tune.rl import config, train_command  # noqa: E402
 from tune.rl.policy import policy_from_files  # noqa: E402
 from wmr_gym.policies import run_policy  # noqa: E402
 

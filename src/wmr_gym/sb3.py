@@ -87,7 +87,9 @@ class WMRVecEnv(VecEnv):
             actions = np.asarray(actions)
         obs, rewards, dones = venv.step_all(actions)
         if not venv.restart_pending:  # the common step: no episode ended, so none diverged
-            infos = [{"diverged": False, "TimeLimit.truncated": False} for _ in range(len(dones))]
+            infos = [
+                {"diverged": False, "TimeLimit.truncated": False} for _ in range(self.num_envs)
+            ]
             self._add_gains(infos)
             return obs, rewards, dones, infos
         terminated, truncated = venv.ended_flags()
