@@ -1,13 +1,17 @@
 """Shared fixtures: the paper's parameter set, one independent model of the plant (eq. 9 and the
-kinematics, written out from DESIGN.md section 1, not from ``wmr_gym.dynamics``) and the
-kernel's open-loop (torque-mode) plant."""
+kinematics, written out from DESIGN.md section 1, not from ``wmr_gym.dynamics``), the
+kernel's open-loop (torque-mode) plant, and every controller the project has (for the bounds)."""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from wmr_gym import LineReference, Realism, RobotParams, Scenario, kernel
+import wmr_gym
+from wmr_gym import LineReference, Realism, RobotParams, Scenario, bounds, kernel
 from wmr_gym.simulation import build_batch
 
 
@@ -100,3 +104,26 @@ def _open_loop(plant, state0, torques, dt, n_steps, realism=None):
 def open_loop():
     """``open_loop(plant, state0, torques, dt, n_steps, realism=None) -> (n_steps + 1, 5)``."""
     return _open_loop
+
+
+LATEST = Path(__file__).resolve().parents[1] / "results" / "latest"
+
+
+def _every_controller() -> list[tuple[str, str, object]]:
+    runs = [
+        ("paper backstepping", "backstepping", "paper"),
+        ("paper pid", "pid", "paper"),
+        ("pole placement", "pid", wmr_gym.design_pid(RobotParams.paper())),
+        ("guess", bounds.GUESS_CONTROLLER, bounds.GUESS_GAINS),  # importing needs no CasADi
+    ]
+    for path in sorted(LATEST.glob("*/best_gains.json")):
+        doc = json.loads(path.read_text())
+        runs.append((path.parent.name, doc["controller"], doc["gains"]))
+    return runs
+
+
+@pytest.fixture
+def every_controller():
+    """``[(label, controller, gains)]``: the paper's gains, the pole-placement PID, the bounds'
+    guess gains and the tuned gains of results/latest."""
+    return _every_controller()

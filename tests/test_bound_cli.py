@@ -4,10 +4,10 @@
 from __future__ import annotations
 
 import csv
-import functools
 import json
 import math
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -53,6 +53,8 @@ def test_without_casadi_one_line_names_the_extra_and_nothing_is_written(here, ca
         (["--scenario", "paper-origin", "--torque-limit", "nan"], "--torque-limit"),
         (["--scenario", "paper-origin", "--torque-limit", "lots"], "'lots'"),
         (["--torque-limit", "0.3"], "--scenario"),
+        (["--scenario", "paper-origin", "--window", "0"], "--window"),
+        (["--scenario", "paper-origin", "--window", "21"], "longer than the scenario's 20 s"),
     ],
 )
 def test_bad_scenario_or_limit_is_one_line_and_writes_nothing(here, capsys, argv, fragment):
@@ -75,14 +77,12 @@ def _finite_json(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-def test_json_document_csvs_and_cache_of_a_short_window(here, capsys, monkeypatch):
+def test_json_document_csvs_and_cache_of_a_short_window(here, capsys):
     pytest.importorskip("casadi")
-    from wmr_gym import bounds
-
-    # the command's own path with a 0.2 s window, so that the solve takes seconds
-    monkeypatch.setattr(bounds, "minimum_cost", functools.partial(bounds.minimum_cost, window=0.2))
+    # the command's own path (solved in a child process) with a 0.2 s window: seconds
     out = here / "out"
-    assert main(["bound", "--scenario", "paper-origin", "--json", "--out", str(out)]) == 0
+    argv = ["bound", "--scenario", "paper-origin", "--window", "0.2", "--json", "--out", str(out)]
+    assert main(argv) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
     doc = _finite_json(captured.out)
@@ -104,8 +104,13 @@ def test_json_document_csvs_and_cache_of_a_short_window(here, capsys, monkeypatc
         assert set(doc["residuals"][kind]) == {"end_state", "value"}
     # a time bound's band is reached before the exact reference; both are under the window
     assert doc["minimum_time_band"] < doc["minimum_time_exact"] < doc["window"]
-    # the cache holds the printed document and cached() returns it
-    assert _finite_json(bound.cache_path("paper-origin", 0.3).read_text()) == doc
+    # a given window's bound is cached apart: the main job's cached() never returns it
+    assert doc["convergence"]["minimum_cost"]["window_rule"] == "given"
+    assert _finite_json(bound.cache_path("paper-origin", 0.3, window=0.2).read_text()) == doc
+    assert not bound.cache_path("paper-origin", 0.3).exists()
+    assert bound.cached("paper-origin", 0.3) is None
+    default = bound.cache_path("paper-origin", 0.3)
+    default.write_text(json.dumps(doc))  # as if the default rule had computed it
     assert bound.cached("paper-origin", 0.3) == doc
     for kind in bound.KINDS:
         with open(out / f"{kind}.csv", newline="") as f:
@@ -117,3 +122,31 @@ def test_json_document_csvs_and_cache_of_a_short_window(here, capsys, monkeypatc
         end = float(doc["window"]) if kind == "minimum_cost" else doc[kind]
         assert float(rows[-1][0]) == pytest.approx(end)
     assert (out / "bound.png").stat().st_size > 0
+
+
+def test_ctrl_c_during_a_solve_exits_130_at_once_and_writes_nothing(tmp_path):
+    """The solve runs in a child process, so an interrupt is not held up by a long IPOPT call:
+    paper-offset's default bounds take a minute or more, and the interrupt lands mid-solve."""
+    pytest.importorskip("casadi")
+    import os
+    import signal
+    import subprocess
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root / "src"), str(root)])}
+    cmd = [sys.executable, "-m", "tune", "bound", "--scenario", "paper-offset", "--out", "out"]
+    proc = subprocess.Popen(
+        cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(8.0)  # past the imports and the child's start, inside the solve
+    assert proc.poll() is None, proc.communicate()
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    waited = time.monotonic() - sent
+    assert proc.returncode == 130, err
+    assert err == "interrupted\n" and out == ""
+    assert waited < 5.0, waited
+    assert list((tmp_path / "results" / "bounds").glob("*")) == []
+    assert list((tmp_path / "out").glob("*")) == []

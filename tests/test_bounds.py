@@ -3,9 +3,7 @@ kernel, and the bound below every controller the project has."""
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +15,6 @@ pytest.importorskip("casadi")
 from wmr_gym import bounds  # noqa: E402
 
 LIMIT = 0.3  # N m per wheel
-RESULTS = Path(__file__).resolve().parents[1] / "results" / "latest"
 
 
 def _ahead(distance: float, speed: float) -> wmr_gym.Scenario:
@@ -74,38 +71,23 @@ def test_torque_rows_hold_from_their_time_to_the_next_and_replay_through_simulat
     assert tr.duration == pytest.approx(b.value)
 
 
-def _controllers(scenario: str) -> list[tuple[str, str, object]]:
-    """Every controller the project has: the paper's gains, the pole-placement PID and the tuned
-    gains of results/latest (and the bounds' own guess gains)."""
-    runs = [
-        ("paper backstepping", "backstepping", "paper"),
-        ("paper pid", "pid", "paper"),
-        ("pole placement", "pid", wmr_gym.design_pid(wmr_gym.RobotParams.paper())),
-        ("guess", bounds.GUESS_CONTROLLER, bounds.GUESS_GAINS),
-    ]
-    for path in sorted(RESULTS.glob("*/best_gains.json")):
-        doc = json.loads(path.read_text())
-        runs.append((path.parent.name, doc["controller"], doc["gains"]))
-    return runs
-
-
-def _scores(scenario: str):
-    for label, controller, gains in _controllers(scenario):
+def _scores(scenario: str, controllers):
+    for label, controller, gains in controllers:
         tr = wmr_gym.simulate(scenario, controller, gains, torque_limit=LIMIT)
         yield label, tr.metrics, float(wmr_gym.cost_from_metrics(tr.metrics))
 
 
-def test_a_short_window_cost_bound_is_below_every_controller_on_paper_origin():
+def test_a_short_window_cost_bound_is_below_every_controller_on_paper_origin(every_controller):
     b = bounds.minimum_cost("paper-origin", LIMIT, window=0.2)
     assert math.isfinite(b.value) and b.value > 0
     assert b.residual.value < 1e-4 and b.residual.end_state < 1e-8
-    for label, _, cost in _scores("paper-origin"):
+    for label, _, cost in _scores("paper-origin", every_controller):
         assert b.value <= cost, label
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario, window", [("paper-origin", None), ("circle", 2.0)])
-def test_bounds_are_below_every_controller(scenario, window):
+def test_bounds_are_below_every_controller(scenario, window, every_controller):
     # circle: the optimum keeps e_p of a few mm on the curve (centre of mass ahead of the axle),
     # so its cost never settles and the window is given; any window's bound is a lower bound
     cost = bounds.minimum_cost(scenario, LIMIT, window=window)
@@ -119,7 +101,7 @@ def test_bounds_are_below_every_controller(scenario, window):
         assert abs(cost.convergence["window_change"]) < bounds.WINDOW_CHANGE
     else:  # doubling the window at least doubles the bound: the ITAE keeps growing
         assert cost.convergence["value_doubled"] > 2.0 * cost.value
-    for label, metrics, c in _scores(scenario):
+    for label, metrics, c in _scores(scenario, every_controller):
         assert cost.value <= c, label
         assert band.value <= metrics["settling_time_tracking"], label
 
@@ -133,3 +115,11 @@ def test_bad_input_is_refused_with_the_value_named():
         bounds.minimum_cost("nowhere", LIMIT)
     with pytest.raises(ValueError, match="window"):
         bounds.minimum_cost("paper-origin", LIMIT, window=30.0)
+
+
+def test_the_parallel_2n_check_gives_the_serial_numbers():
+    serial = bounds.minimum_cost("paper-origin", LIMIT, window=0.1)
+    parallel = bounds.minimum_cost("paper-origin", LIMIT, window=0.1, parallel=True)
+    assert parallel.value == serial.value
+    for key in ("value", "value_doubled", "windows_tried", "window_rule"):
+        assert parallel.convergence[key] == serial.convergence[key], key

@@ -9,13 +9,18 @@ ratios in its table: the main job never solves a bound itself.
 from __future__ import annotations
 
 import argparse
+import hashlib
+import io
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 import wmr_gym
+from wmr_gym.atomic import write_atomic_bytes
+from wmr_gym.background import call as call_in_child
 
 from .args import positive_float
 from .errors import CliError
@@ -40,6 +45,13 @@ def add_parser(sub) -> None:
         metavar="NM",
         help=f"per-wheel torque limit [N m] (default {PAPER_TORQUE_LIMIT})",
     )
+    p.add_argument(
+        "--window",
+        type=positive_float("--window"),
+        metavar="S",
+        help="the cost window [s] (default: chosen by doubling, see README); a bound over a"
+        " given window is cached apart from the default one, which the main job reads",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", metavar="DIR", help="write the torque sequences and a figure here")
     p.set_defaults(func=run)
@@ -55,12 +67,29 @@ def settings() -> dict:
         "guess": {bounds.GUESS_CONTROLLER: bounds.GUESS_GAINS.to_dict()},
         "weights": vars(wmr_gym.CostWeights()),
         "window_change": bounds.WINDOW_CHANGE,
+        "unsettled": bounds.UNSETTLED,
         "band_margin": bounds.BAND_MARGIN,
     }
 
 
-def cache_path(scenario: str, torque_limit: float, folder: Path = CACHE) -> Path:
-    return folder / f"{scenario}-{torque_limit:g}Nm.json"
+def cache_path(
+    scenario: str, torque_limit: float, folder: Path = CACHE, window: float | None = None
+) -> Path:
+    """The cache file of (scenario, limit), or of a bound over a given cost ``window`` [s]."""
+    given = "" if window is None else f"-window{window:g}s"
+    return folder / f"{scenario}-{torque_limit:g}Nm{given}.json"
+
+
+def torques_path(json_path: Path) -> Path:
+    """The archive beside a cache file holding its three torque sequences (``.npz``, one
+    ``t, tau_r, tau_l`` array per kind), so that anyone can replay a cached bound."""
+    return json_path.with_suffix(".npz")
+
+
+def _torques_archive(results: dict) -> bytes:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **{kind: results[kind].torques for kind in KINDS})
+    return buffer.getvalue()
 
 
 def cached(scenario: str, torque_limit: float, folder: Path = CACHE) -> dict | None:
@@ -86,34 +115,54 @@ def _casadi_or_exit() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.window is not None:
+        from wmr_gym.bounds import horizon_steps_within
+
+        try:
+            horizon_steps_within(args.window, 1e-3, wmr_gym.get_scenario(args.scenario).duration)
+        except ValueError as exc:
+            raise CliError(f"--window: {exc}") from None
     out = probe_folder("--out", args.out) if args.out is not None else None
     probe_folder("the bound cache", CACHE)
     _casadi_or_exit()
-    from wmr_gym import bounds
-
     try:
-        cost = bounds.minimum_cost(args.scenario, args.torque_limit)
-        start = cost.residual.trajectory  # a far better start than a closed loop for the times
-        results = {
-            "minimum_time_band": bounds.minimum_time(args.scenario, args.torque_limit, guess=start),
-            "minimum_time_exact": bounds.minimum_time(
-                args.scenario, args.torque_limit, exact=True, guess=start
-            ),
-            "minimum_cost": cost,
-        }
+        # in a child process, so that Ctrl-C stops even a long IPOPT call at once
+        results = call_in_child(compute, args.scenario, args.torque_limit, args.window)
     except (RuntimeError, ValueError) as exc:
         raise CliError(f"bound on {args.scenario}: {exc}") from None
+    archive = _torques_archive(results)
     doc = document(args.scenario, args.torque_limit, results)
+    doc["torques_sha256"] = hashlib.sha256(archive).hexdigest()
     if out is not None:
         for kind, b in results.items():
             write_csv(out / f"{kind}.csv", ("t", "tau_r", "tau_l"), _csv_rows(b.torques))
         plot_bound(out / "bound.png", args.scenario, args.torque_limit, results["minimum_cost"])
-    write_json(cache_path(args.scenario, args.torque_limit), doc)
+    # the archive first, its digest in the document: a document always names its own torques
+    cache = cache_path(args.scenario, args.torque_limit, window=args.window)
+    write_atomic_bytes(torques_path(cache), archive)
+    write_json(cache, doc)
     if args.json:
         print(json.dumps(doc, allow_nan=False))
     else:
         print(_text(doc, results))
     return 0
+
+
+def compute(scenario: str, torque_limit: float, window: float | None = None) -> dict:
+    """The three bounds of (scenario, limit), by kind: the cost (over ``window`` [s], None for
+    the default rule) first, whose kernel replay starts both time problems (a far better start
+    than a closed loop)."""
+    from wmr_gym import bounds
+
+    # the 2N check beside the window-doubling one where there are two cores for them
+    parallel = (os.cpu_count() or 1) >= 2
+    cost = bounds.minimum_cost(scenario, torque_limit, window=window, parallel=parallel)
+    start = cost.residual.trajectory
+    return {
+        "minimum_time_band": bounds.minimum_time(scenario, torque_limit, guess=start),
+        "minimum_time_exact": bounds.minimum_time(scenario, torque_limit, exact=True, guess=start),
+        "minimum_cost": cost,
+    }
 
 
 def document(scenario: str, torque_limit: float, results: dict) -> dict:
@@ -165,6 +214,12 @@ def _text(doc: dict, results: dict) -> str:
             f"  {'':20s} replay residual: end state {b.residual.end_state:.2g}, value "
             f"{b.residual.value:.2g}"
         )
+        if c.get("window_rule") == "horizon":
+            tried = ", ".join(f"{w:g} s: {v:.4g}" for w, v in c["windows_tried"][:-1])
+            lines.append(
+                f"  {'':20s} the errors do not settle ({tried}): the window is the"
+                f" scenario's whole {b.window:g} s"
+            )
         if "window_change" in c:
             lines.append(
                 f"  {'':20s} window doubled to {c['window_doubled']:g} s: "

@@ -20,7 +20,7 @@ h = dt / refine (the simulator's dt when ``refine`` = 1) and the kernel's sample
 trapezoid rule over node errors for the ITAE terms and the held torques for the energy, so its
 value is the kernel's cost of the same sequence. The time problems leave T free with h = T / N
 <= dt. IPOPT (bundled with CasADi) solves each problem from a closed-loop run of tuned gains
-(a cost problem first on 4 ms intervals, whose optimum starts the 1 ms one; ``exact`` from a
+(a cost problem of 1 s or more first on 4 ms intervals, whose optimum starts the 1 ms one; ``exact`` from a
 least-cost replay); it returns a local optimum, which the replay through the kernel confirms as
 achieved and the comparison with the project's controllers checks as a bound.
 
@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from .background import Background
 from .controllers import BacksteppingGains
 from .controllers.kinematic import frame_error
 from .cost import CostWeights, _running_cost
@@ -59,7 +60,10 @@ GUESS_GAINS = BacksteppingGains(k1=4.578, k2=299.6, k3=1.678, k4=15.36, k5=173.9
 BAND_MARGIN = 1e-6  # the band is tightened by this fraction so that the replay lands inside it
 EXACT_TOLERANCE = 1e-3  # m, rad, m/s, rad/s: where a closed loop counts as on the reference
 WINDOW_CHANGE = 0.01  # doubling the cost window may change the bound by at most this fraction
-MIN_WINDOW = 1.0  # s, the first cost window tried
+# A bound that grows by this factor when its window doubles has a cost rate that does not decay
+# (on circle the optimum keeps e_p of about 3 mm, so its ITAE grows as T_w^2): the window then
+# goes straight to the scenario's duration.
+UNSETTLED = 2.0
 # bound_relax_factor 0: IPOPT otherwise relaxes every inequality by 1e-8, which lets P fall
 # below e_p by 1e-4 m through P^2 >= e1^2 + e2^2; METIS ordering (mumps_pivot_order 5) factors
 # the banded KKT systems several times faster than MUMPS's automatic choice here. The adaptive
@@ -84,6 +88,11 @@ WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "mu_init": 1e-6}
 # optimum, subdivided, starts the 1 ms problem: several times fewer iterations on the fine grid
 # than from the closed loop. Only the fine problem is the bound.
 COARSEN = 4
+# ... on windows of at least this many intervals: paper-offset's 2 s (2000) solve takes 14 s this
+# way against 26 s from the closed loop, but paper-origin's 0.5 s (500), a 26 ms bang-bang
+# manoeuvre that 4 ms intervals cannot resolve, 12-17 s against 2.5 s (measured on the loaded
+# 2-core machine).
+COARSE_FROM = 1000
 
 
 def _casadi():
@@ -334,7 +343,7 @@ def _heading_slack(ca, E, Q, turns: bool) -> list:
 def _coarse_to_fine(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=False):
     """:func:`_cost_problem` on n intervals of h, started from the optimum on intervals of
     COARSEN h (itself started from the guess) where n allows it and that problem converges."""
-    if not warm and n % COARSEN == 0 and n >= 50 * COARSEN:
+    if not warm and n % COARSEN == 0 and n >= COARSE_FROM:
         xc, uc = _coarsened(x_guess, u_guess, COARSEN)
         try:
             _, xc, uc = _cost_problem(
@@ -558,15 +567,19 @@ def minimum_cost(
     dt: float = 1e-3,
     weights: CostWeights | None = None,
     guess: tuple[str, Any] | None = None,
+    parallel: bool = False,
 ) -> Bound:
     """The least tuning cost (``weights``, default :class:`~wmr_gym.cost.CostWeights`) over
     [0, ``window``] [s] of wheel torques within +/- ``torque_limit`` [N m], held over the
     simulator's samples of ``dt`` [s] and scored by the kernel's rules.
 
     ``window`` None chooses it: the first of 0.5 s, 1 s, 2 s, ... (from the guess's settling
-    time, at most the scenario's duration) for which doubling it changes the bound by less
-    than :data:`WINDOW_CHANGE`. ``convergence`` holds the bound over twice the window and on
-    2N intervals of dt / 2.
+    time) for which doubling it changes the bound by less than :data:`WINDOW_CHANGE`, or the
+    scenario's whole duration (the horizon of every controller's cost) when a doubling
+    multiplies the bound by :data:`UNSETTLED` or more, or no doubling fits in the duration.
+    ``convergence`` holds the bound over twice the window and on 2N intervals of dt / 2.
+    ``parallel`` solves each candidate window's 2N check in a child process while this one
+    solves its doubled window (two cores; the same numbers, sooner).
     """
     sc, limit, dt = _checked(scenario, torque_limit, dt)
     w = CostWeights() if weights is None else weights
@@ -584,30 +597,40 @@ def minimum_cost(
             x, u = np.vstack([shorter[1], x[m + 1 :]]), np.vstack([shorter[2], u[m:]])
         return _coarse_to_fine(ca, sc, limit, dt, n, x, u, w, warm=shorter is not None)
 
-    def doubled_of(span, best):
-        return solve(2 * span, best) if 2 * span <= sc.duration + 1e-12 else None
+    checks = {}  # the wall time [s] of the last window-doubling check and of the 2N check
+    beside = []  # (candidate, its 2N check in a child process) when parallel
 
-    if window is None:
-        span = _first_window(sc, loop)
-        value, states, torques = solve(span)
-        while True:
-            doubled = doubled_of(span, (value, states, torques))
-            if doubled is None or abs(doubled[0] - value) < WINDOW_CHANGE * value:
-                break
-            span, (value, states, torques) = 2 * span, doubled
-    else:
-        span = dt * horizon_steps_within(window, dt, sc.duration)
-        value, states, torques = solve(span)
-        doubled = doubled_of(span, (value, states, torques))
+    def doubled_of(span, best):
+        if 2 * span > sc.duration + 1e-12:
+            return None
+        if parallel:
+            for _, earlier in beside:  # a candidate being doubled again is not the bound
+                earlier.kill()
+            beside.append((best, Background(_halved_value, sc, limit, dt, best[1], best[2], w)))
+        begun = time.perf_counter()
+        doubled = solve(2 * span, best)
+        checks["seconds_doubled"] = time.perf_counter() - begun
+        return doubled
+
+    try:
+        span, rule, best, doubled, tried = _window(sc, loop, window, dt, solve, doubled_of)
+        value, states, torques = best
+        child = next((bg for candidate, bg in beside if candidate is best), None)
+        value2, checks["seconds_2n"] = (
+            child.result() if child else _halved_value(sc, limit, dt, states, torques, w)
+        )
+    finally:
+        for _, bg in beside:
+            bg.kill()
     n = torques.shape[0]
-    x2, u2 = _subdivided(ca, sc, states, torques, dt, 2)
-    value2, _, _ = _cost_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, w)
 
     def relative_gap(tr):
         return abs(float(w.running(**_integrals(tr))) - value) / value
 
     residual = _replay(sc, torques, limit, dt, states, relative_gap)
     convergence = {
+        "window_rule": rule,
+        "windows_tried": tried,  # [window [s], bound] of every window solved, in order
         "intervals": 2 * n,
         "value": value2,
         "relative_change": abs(value2 - value) / value,
@@ -618,6 +641,7 @@ def minimum_cost(
             value_doubled=doubled[0],
             window_change=(doubled[0] - value) / value,
         )
+    convergence.update(checks if doubled is not None else {"seconds_2n": checks["seconds_2n"]})
     return Bound(
         kind="minimum_cost",
         scenario=sc.name,
@@ -631,6 +655,50 @@ def minimum_cost(
         convergence=convergence,
         seconds=time.perf_counter() - started,
     )
+
+
+def _window(sc, loop, window, dt, solve, doubled_of):
+    """The cost window and its bound: (span [s], rule, best, doubled, tried), best and doubled
+    (or None) each (value, states, torques); see :func:`minimum_cost`."""
+    if window is None:
+        span, rule = _first_window(sc, loop), "settled"
+        best = solve(span)
+        tried = [[span, best[0]]]
+        while True:
+            doubled = doubled_of(span, best)
+            if doubled is not None:
+                tried.append([2 * span, doubled[0]])
+            if doubled is not None and abs(doubled[0] - best[0]) < WINDOW_CHANGE * best[0]:
+                break
+            if doubled is None or doubled[0] >= UNSETTLED * best[0]:
+                # the errors do not settle (or no doubling fits): no shorter window is known to
+                # hold the cost, so the bound is taken over the controllers' whole horizon,
+                # which needs no settling argument
+                if doubled is not None and 2 * span >= sc.duration - 1e-12:
+                    best = doubled
+                elif span < sc.duration - 1e-12:
+                    best = solve(sc.duration, doubled or best)
+                    tried.append([sc.duration, best[0]])
+                span, doubled, rule = sc.duration, None, "horizon"
+                break
+            span, best = 2 * span, doubled
+    else:
+        span, rule = dt * horizon_steps_within(window, dt, sc.duration), "given"
+        best = solve(span)
+        doubled = doubled_of(span, best)
+        tried = [[span, best[0]]] + ([[2 * span, doubled[0]]] if doubled is not None else [])
+    return span, rule, best, doubled, tried
+
+
+def _halved_value(sc, limit, dt, states, torques, weights) -> tuple[float, float]:
+    """The 2N check of an optimum on N intervals of dt: the bound on 2N intervals of dt / 2 from
+    that optimum subdivided, and its wall time [s] (module level, so a child process runs it)."""
+    ca = _casadi()
+    begun = time.perf_counter()
+    n = torques.shape[0]
+    x2, u2 = _subdivided(ca, sc, states, torques, dt, 2)
+    value2, _, _ = _cost_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, weights)
+    return value2, time.perf_counter() - begun
 
 
 def _first_window(sc: Scenario, loop: Trajectory) -> float:
