@@ -8,7 +8,10 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from wmr_gym.controllers import gains_class
 
 DATA = Path(__file__).with_name("data")
 sys.path.insert(0, str(DATA))
@@ -26,6 +29,16 @@ def test_the_pinned_set_covers_rollouts_trajectories_and_envs():
     kinds = {key.split("/")[0] for key in PINNED}
     assert kinds == {"rollout", "simulate", "env"}
     assert len(PINNED) == 52
+
+
+@pytest.mark.parametrize("controller", make_pinned_metrics.CONTROLLERS)
+def test_the_pinned_gain_rows_are_the_seeded_draws_within_one_unit_in_the_last_place(controller):
+    """The rollouts' inputs are the documented draws: this machine's numpy gives each of them
+    exactly or one ulp apart (its exp may take other code than the pinning machine's)."""
+    pinned = make_pinned_metrics.gain_rows(controller)
+    drawn = make_pinned_metrics.draw_gain_rows(controller)
+    assert pinned.shape == drawn.shape == (7, len(gains_class(controller).names()))
+    assert np.all(np.abs(pinned - drawn) <= np.spacing(np.maximum(np.abs(pinned), np.abs(drawn))))
 
 
 @pytest.mark.parametrize("key", sorted(PINNED))
