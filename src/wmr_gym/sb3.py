@@ -57,6 +57,7 @@ class WMRVecEnv(VecEnv):
         self._gains_names = (
             self.venv.config.gains_class.names() if self.venv.config.gains_mode else ()
         )
+        self._quiet_infos = [{"diverged": False, "TimeLimit.truncated": False}] * self.num_envs
 
     # --- SB3's VecEnv interface ---------------------------------------------------------------
 
@@ -87,9 +88,7 @@ class WMRVecEnv(VecEnv):
             actions = np.asarray(actions)
         obs, rewards, dones = venv.step_all(actions)
         if not venv.restart_pending:  # the common step: no episode ended, so none diverged
-            infos = [
-                {"diverged": False, "TimeLimit.truncated": False} for _ in range(self.num_envs)
-            ]
+            infos = list(map(dict.copy, self._quiet_infos))  # fresh dicts: callers may add keys
             self._add_gains(infos)
             return obs, rewards, dones, infos
         terminated, truncated = venv.ended_flags()

@@ -261,10 +261,13 @@ class RobotBatch:
             values=np.zeros((size, len(VALUE))),
             obs=np.zeros((size, self.n_obs), dtype=np.float32),
             metrics=np.zeros((size, kernel.N_METRICS)),
+            done=np.zeros(size, dtype=np.bool_),
+            reward32=np.zeros(size, dtype=np.float32),
         )
         self.episodes.flags[:, FLAG.active] = True
         self.obs = self.episodes.obs
         self._partly_active = False  # whether the active flags may hold a False
+        self.done_count = 0  # members done (terminated or truncated) on the last step
         self.actions = np.zeros((size, cfg.action_size))
         w = cfg.weights
         self.settings = DecisionSettings(
@@ -352,7 +355,8 @@ class RobotBatch:
     def step(self, actions: Any, active: np.ndarray | None = None) -> int:
         """One decision of every member with the (B, k) ``actions`` of the active members (all
         by default): held torques or gains, the kernel's advance, observation, end flags,
-        rewards and the metrics of the episodes that end; returns how many ended.
+        rewards and the metrics of the episodes that end; returns how many ended (and keeps in
+        :attr:`done_count` how many members are done).
 
         ValueError, with nothing changed, for an action that is not a finite real number.
         """
@@ -367,7 +371,7 @@ class RobotBatch:
         self.actions[:] = actions
         if self.centre_gains is not None:
             self._load_gains()
-        bad, ended = self._step()
+        bad, ended, self.done_count = self._step()
         if bad >= 0:
             raise self._action_error(self.actions, bad)
         return ended

@@ -47,11 +47,15 @@ FLAG = index_table("EpisodeFlag", ("active", "lost", "terminated", "at_horizon",
 # last step's reward.
 VALUE = index_table("EpisodeValue", ("position_error", "capped_cost", "reward"))
 
-Episodes = namedtuple("Episodes", ("decision", "flags", "values", "obs", "metrics"))
+Episodes = namedtuple(
+    "Episodes", ("decision", "flags", "values", "obs", "metrics", "done", "reward32")
+)
 Episodes.__doc__ = """Per-member episode bookkeeping of an env batch: ``decision`` (B,) int64
 decisions taken, ``flags`` (B, len(FLAG)) bool, ``values`` (B, len(VALUE)), ``obs`` (B, n_obs)
-float32 and ``metrics`` (B, N_METRICS) of the episodes that ended on the last step (zero rows
-elsewhere)."""
+float32, ``metrics`` (B, N_METRICS) of the episodes that ended on the last step (zero rows
+elsewhere), and the last step's results as stable-baselines3 takes them, contiguous so that a
+copy is all its VecEnv needs: ``done`` (B,) bool (terminated or truncated) and ``reward32`` (B,)
+float32 (the reward of ``values``, rounded)."""
 
 DecisionSettings = namedtuple(
     "DecisionSettings",
@@ -166,7 +170,8 @@ def observe(m, ms, ep, horizon, imp):
 @jit
 def _close_decisions(ms, ep, horizon, settings):
     """End flags, rewards and end-of-episode metrics of every member after a decision; returns
-    how many episodes ended (terminated or at the horizon).
+    how many episodes ended (terminated or at the horizon) and how many members are done
+    (terminated or truncated: they restart before their next decision).
 
     An active member is ``lost`` when its position error exceeds ``max_position_error`` [m] and
     ``terminated`` when lost or flagged diverged by the kernel (a lost member is then marked
@@ -177,6 +182,7 @@ def _close_decisions(ms, ep, horizon, settings):
     a reward of 0.
     """
     ended = 0
+    done = 0
     for i in range(ms.acc.shape[0]):
         acc = ms.acc[i]
         flags = ep.flags[i]
@@ -188,6 +194,8 @@ def _close_decisions(ms, ep, horizon, settings):
             flags[FLAG.at_horizon] = False
             flags[FLAG.truncated] = False
             values[VALUE.reward] = 0.0
+            ep.done[i] = False
+            ep.reward32[i] = 0.0
             continue
         lost = values[VALUE.position_error] > settings.max_position_error
         terminated = lost or acc[ACC.diverged] != 0.0
@@ -208,33 +216,39 @@ def _close_decisions(ms, ep, horizon, settings):
         penalty = settings.diverged_penalty
         values[VALUE.reward] = values[VALUE.capped_cost] - (penalty if terminated else capped)
         values[VALUE.capped_cost] = capped
+        ep.reward32[i] = values[VALUE.reward]
+        ep.done[i] = terminated or flags[FLAG.truncated]
+        if ep.done[i]:
+            done += 1
         if terminated or at_horizon:
             ended += 1
             if lost:
                 acc[ACC.diverged] = 1.0
             finalize_metrics(acc, ms.zbuf[i], horizon, ep.metrics[i])
-    return ended
+    return ended, done
 
 
 def _decide(m, ms, ep, horizon, settings, actions, imp):
-    """One decision of every member: returns ``(bad, ended)``.
+    """One decision of every member: returns ``(bad, ended, done)``.
 
     ``bad`` is :func:`first_bad_action` of ``actions`` (B, k) float64; if it is not -1 nothing
     changes. Else the active members' windows open (:func:`_open_windows`), every member advances
     through the kernel, and the observation, end flags, rewards and metrics of ``ep`` are
-    refreshed; ``ended`` counts the episodes that ended. ``imp`` is the batch's
-    :class:`~wmr_gym.kernel.Imperfections`, or None for ideal robots (compiled without them).
+    refreshed; ``ended`` counts the episodes that ended and ``done`` the members that are done
+    (:func:`_close_decisions`). ``imp`` is the batch's :class:`~wmr_gym.kernel.Imperfections`,
+    or None for ideal robots (compiled without them).
     """
     bad = first_bad_action(actions, ep.flags)
     if bad >= 0:
-        return bad, 0
+        return bad, 0, 0
     _open_windows(m, ms, ep, horizon, settings, actions)
     no_traj = np.empty((0, N_COLUMNS))
     for i in prange(ms.state.shape[0]):
         member = np.int64(i)  # one callee signature (see kernel._advance_all)
         advance_member(m, member, ms, member, horizon, no_traj, imp)
     observe(m, ms, ep, horizon, imp)
-    return -1, _close_decisions(ms, ep, horizon, settings)
+    ended, done = _close_decisions(ms, ep, horizon, settings)
+    return -1, ended, done
 
 
 decide, decide_serial = twin_builds(_decide)

@@ -29,9 +29,7 @@ from .core import (
     resolve_scenarios,
     start_posture,
 )
-from .observation import FLAG, VALUE, observation_names, observation_space
-
-_TERMINATED, _TRUNCATED, _REWARD = FLAG.terminated, FLAG.truncated, VALUE.reward
+from .observation import observation_names, observation_space
 
 # From this many envs on, the threaded kernel beats the single-threaded one (thread start-up).
 PARALLEL_MIN_ENVS = 16
@@ -278,23 +276,24 @@ class WMRVectorEnv(VectorEnv):
             raise RuntimeError("members wait for their restart; call restart_ended() first")
         if actions.shape != self._action_shape:
             raise ValueError(f"actions must have shape {self._action_shape}, got {actions.shape}")
-        self._robots.step(actions)
-        done = self._close_step()
-        ep = self._robots.episodes
-        return ep.obs.copy(), ep.values[:, _REWARD].astype(np.float32), done.copy()
+        r = self._robots
+        r.step(actions)
+        self._close_step()
+        ep = r.episodes
+        return ep.obs.copy(), ep.reward32.copy(), ep.done.copy()
 
-    def _close_step(self) -> np.ndarray:
-        """After a step: which members restart next (terminated or truncated, returned), and
-        the render trail."""
-        flags = self._robots.episodes.flags
-        done = flags[:, _TERMINATED] | flags[:, _TRUNCATED]
-        self._prev_done = done
-        self._restart_pending = np.count_nonzero(done) > 0  # faster than any() on 8 members
+    def _close_step(self) -> None:
+        """After a step: which members restart next (terminated or truncated), and the render
+        trail."""
+        r = self._robots
+        pending = r.done_count > 0
+        if pending or self._restart_pending:  # else _prev_done is already all False
+            self._prev_done = r.episodes.done.copy()
+        self._restart_pending = pending
         if self.render_mode is not None:
             rows_index = np.arange(self.num_envs)
-            self._trail[rows_index, self._trail_len] = self._robots.state[:, POSITION]
+            self._trail[rows_index, self._trail_len] = r.state[:, POSITION]
             self._trail_len += 1
-        return done
 
     def ended_flags(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the last step's (terminated, truncated) flags, (num_envs,) bool each."""
