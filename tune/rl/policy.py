@@ -91,7 +91,9 @@ def action_map_from_dict(doc: dict[str, Any] | None) -> GainsMap | CubicTorques 
 
 class SB3Policy:
     """An SB3 model's deterministic action for an env observation: the observation normalised as
-    in training, the model's ``predict``, and the action map it was trained with, if any."""
+    in training, the model's deterministic action (SB3's ``predict(deterministic=True)``, computed
+    by :class:`~tune.rl.forward.DeterministicActor` so that it is the same on every machine), and
+    the action map it was trained with, if any. The weights are read when it is built."""
 
     def __init__(
         self,
@@ -99,9 +101,12 @@ class SB3Policy:
         normalization: ObsNormalization | None = None,
         action_map: Any = None,
     ):
+        from .forward import DeterministicActor
+
         self.model = model
         self.normalization = normalization
         self.action_map = action_map
+        self.actor = DeterministicActor.from_model(model)
 
     def predict(
         self,
@@ -110,10 +115,14 @@ class SB3Policy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        if not deterministic:
+            raise ValueError("SB3Policy gives the deterministic action only (deterministic=True)")
         obs = observation if self.normalization is None else self.normalization(observation)
-        action, state = self.model.predict(
-            obs, state=state, episode_start=episode_start, deterministic=deterministic
-        )
+        obs = np.asarray(obs)
+        if obs.ndim == 1:
+            action = self.actor(obs)
+        else:  # a batch of observations, one per row
+            action = np.stack([self.actor(row) for row in obs])
         if self.action_map is not None:
             action = self.action_map(action)
         return action, state
