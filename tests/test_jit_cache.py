@@ -11,7 +11,8 @@ import pytest
 SCRIPT = """
 import warnings
 from numba.core import caching
-caching._CacheImpl._locator_classes = []  # no locator: what a read-only install leaves numba
+impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # renamed in numba 0.68.1
+impl._locator_classes = []  # no locator: what a read-only install leaves numba
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     import wmr_gym
