@@ -179,3 +179,50 @@ def test_rl_train_interrupted_exits_130_and_leaves_no_output(monkeypatch, tmp_pa
     assert cli.main([*argv, "--out", str(out), "--no-progress"]) == 130
     assert capsys.readouterr().err == "interrupted\n"
     assert [p.name for p in out.iterdir()] == []  # neither outputs nor the lock
+
+
+def _probe_action(obs):
+    return 0.5 * np.tanh([obs[0] + obs[9], obs[1] - obs[8]])
+
+
+class _Recorder:
+    """A model whose action is :func:`_probe_action` of the observation it is given, which it
+    keeps."""
+
+    def __init__(self):
+        self.seen = []
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.seen.append(np.array(obs))
+        return _probe_action(obs), state
+
+
+def test_torque_features_are_the_same_in_training_and_evaluation_and_mean_what_they_say():
+    from tune.rl.features import FEATURE_NAMES, ReferenceRates
+    from tune.rl.policy import SB3Policy
+    from tune.rl.train import ExtendedObservations
+    from wmr_gym.sb3 import WMRVecEnv
+
+    model = _Recorder()
+    scenario = wmr_gym.ScenarioSet("nominal", "train", 0).variant(1)  # a sinusoid or a line
+    run_policy(SB3Policy(model, features=ReferenceRates(1, 0.01)), scenario, "torque")
+    venv = ExtendedObservations(WMRVecEnv(1, "torque", scenario=scenario), 0.01)
+    obs = venv.reset()
+    for seen in model.seen:  # the batch, stepped with the same actions, observes the same
+        np.testing.assert_array_equal(obs[0], seen)
+        venv.step_async(_probe_action(seen)[None])
+        obs, _, dones, infos = venv.step_wait()
+    assert dones[0] and infos[0]["terminal_observation"].shape == obs[0].shape == (13,)
+    assert np.all(obs[0][8 + np.array([2, 3])] == 0)  # the next episode: no predecessor yet
+    seen = np.array(model.seen)
+    e1, e2, s3, c3, v, w, v_r, w_r = seen[:, :8].T
+    named = dict(zip(FEATURE_NAMES, seen[:, 8:].T, strict=True))
+    np.testing.assert_allclose(named["v_error"], v_r - v, atol=1e-6)
+    np.testing.assert_allclose(named["omega_error"], w_r - w, atol=1e-6)
+    np.testing.assert_allclose(named["e3"], np.arctan2(s3, c3), atol=1e-6)
+    # backward differences over 10 ms: the derivative 5 ms earlier, to float32 rounding
+    exact = scenario.reference(0.01 * np.arange(1, len(seen)) - 0.005)[:, 5:7]
+    assert named["v_r_dot"][0] == named["omega_r_dot"][0] == 0
+    assert np.ptp(exact[:, 1]) > 0.1  # the reference turns
+    np.testing.assert_allclose(named["v_r_dot"][1:], exact[:, 0], atol=1e-3)
+    np.testing.assert_allclose(named["omega_r_dot"][1:], exact[:, 1], atol=1e-3)

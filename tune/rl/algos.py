@@ -28,6 +28,12 @@ def constructor_kwargs(
     """The constructor's keyword arguments: the configured ones (updated by ``overrides``) with
     the activation resolved to its torch.nn class and an exploration noise object (TD3)."""
     kwargs = copy.deepcopy({**HYPERPARAMETERS[algo], **(overrides or {})})
+    rate = kwargs.get("learning_rate")
+    if isinstance(rate, str):  # "linear:X": from X at the start to 0 at the end (the zoo's lin_X)
+        kind, _, value = rate.partition(":")
+        if kind != "linear":
+            raise ValueError(f"unknown learning-rate schedule {rate!r}")
+        kwargs["learning_rate"] = LinearRate(float(value))
     policy = kwargs.get("policy_kwargs", {})
     if "activation" in policy:
         policy["activation_fn"] = getattr(torch.nn, policy.pop("activation"))
@@ -36,6 +42,17 @@ def constructor_kwargs(
         noise = OrnsteinUhlenbeckActionNoise if kind == "ornstein-uhlenbeck" else NormalActionNoise
         kwargs["action_noise"] = noise(np.zeros(n_actions), sigma * np.ones(n_actions))
     return kwargs
+
+
+class LinearRate:
+    """SB3's learning-rate schedule falling linearly from ``initial`` to 0 over training (SB3
+    passes the remaining fraction of training, 1 to 0)."""
+
+    def __init__(self, initial: float):
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.initial * progress_remaining
 
 
 def make_model(

@@ -7,8 +7,11 @@ Environment (README "RL baseline" gives the reasons):
 * torque mode: decisions every 10 ms (the env's default), 10-s training episodes drawn from the
   ``nominal`` set's training split (lines and sinusoids, starts 0-2 m and up to 60 deg off),
   a robot counted lost 5 m off the reference (the default 50 m only wastes samples), a
-  time-invariant tracking reward (:mod:`tune.rl.reward`) and observations normalised by running
-  statistics (SB3's ``VecNormalize``);
+  time-invariant tracking reward (:mod:`tune.rl.reward`), the env's observation extended by the
+  velocity errors, the reference accelerations and e3 (:mod:`tune.rl.features`,
+  ``OBSERVATION_FEATURES``), normalised by running statistics (SB3's ``VecNormalize``), and the
+  checkpoint of lowest median final position error on validation variants of the training split
+  saved (``EVAL_EVERY``, ``VALIDATION_METRIC``);
 * gains mode: backstepping's gains every 0.1 s, the action scheduling them around the gains tuned
   on the same training split (:class:`tune.rl.policy.GainsMap`), the env's default reward (minus
   the tuner's cost), so a zero action is the tuned controller.
@@ -48,7 +51,9 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
         "sde_sample_freq": 4,
         "max_grad_norm": 0.5,
         "vf_coef": 0.5,
-        "learning_rate": 3e-4,  # zoo: 3e-5 over 2e6 steps; ten times that for a minutes budget
+        # zoo: 3e-5 over 2e6 steps; ten times that for a minutes budget, falling linearly to 0
+        # (the zoo's lin_ schedules) so that the last updates refine rather than move the policy
+        "learning_rate": "linear:3e-4",
         "use_sde": True,
         "clip_range": 0.4,
         "policy_kwargs": {
@@ -100,7 +105,15 @@ GAINS_MODE_CHANGES: dict[str, Any] = {
 # there is the one saved. 0 turns it off (the last checkpoint is saved).
 VALIDATION_SET_SEED = 1
 VALIDATION_VARIANTS = 32
-EVAL_EVERY = {"gains": 10_000, "torque": 0}
+EVAL_EVERY = {"gains": 10_000, "torque": 100_000}
+# The median the checkpoints are ranked by: the gains policy's target is ITAE, the torque
+# policy's the final position error.
+VALIDATION_METRIC = {"gains": "itae_position", "torque": "final_position_error"}
+
+# Observation features appended to the env's observation (tune.rl.features): the torque policy
+# is given the velocity errors, the reference accelerations and e3; the gains policy's
+# observation already holds the kinematic law's velocity errors z1, z2.
+OBSERVATION_FEATURES = {"torque": True, "gains": False}
 
 N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
 

@@ -1,6 +1,6 @@
 """A trained SB3 model as a predictor of :func:`wmr_gym.policies.run_policy`, with what it was
-trained with: the observation normalisation and, in gains mode, the map from its action to the
-env's gains action. Both are plain data, saved as ``policy.json`` beside ``model.zip`` (SB3's
+trained with: the observation features it was given (torque mode, :mod:`tune.rl.features`), the
+observation normalisation and the map from its action to the env's action. All are plain data, saved as ``policy.json`` beside ``model.zip`` (SB3's
 ``VecNormalize.save`` would pickle them; nothing here loads a pickle of ours)."""
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .features import ReferenceRates, features_from_dict
 
 POLICY_FILE = "policy.json"
 POLICY_FORMAT = 1
@@ -90,18 +92,23 @@ def action_map_from_dict(doc: dict[str, Any] | None) -> GainsMap | CubicTorques 
 
 
 class SB3Policy:
-    """An SB3 model's deterministic action for an env observation: the observation normalised as
-    in training, the model's ``predict``, and the action map it was trained with, if any."""
+    """An SB3 model's deterministic action for an env observation: the observation extended by
+    the features it was trained with (if any; ``episode_start`` must then mark each episode's
+    first observation, as :func:`~wmr_gym.policies.run_policy` and SB3's ``evaluate_policy``
+    do), normalised as in training, the model's ``predict``, and the action map it was trained
+    with, if any."""
 
     def __init__(
         self,
         model: Any,
         normalization: ObsNormalization | None = None,
         action_map: Any = None,
+        features: ReferenceRates | None = None,
     ):
         self.model = model
         self.normalization = normalization
         self.action_map = action_map
+        self.features = features
 
     def predict(
         self,
@@ -110,7 +117,14 @@ class SB3Policy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        obs = observation if self.normalization is None else self.normalization(observation)
+        obs = observation
+        if self.features is not None:
+            single = np.ndim(observation) == 1
+            batch = np.atleast_2d(observation)
+            starts = np.zeros(len(batch), dtype=bool) if episode_start is None else episode_start
+            obs = self.features(batch, starts)
+            obs = obs[0] if single else obs
+        obs = obs if self.normalization is None else self.normalization(obs)
         action, state = self.model.predict(
             obs, state=state, episode_start=episode_start, deterministic=deterministic
         )
@@ -139,7 +153,7 @@ def read_policy_file(model_path: str | os.PathLike) -> dict[str, Any]:
     for key in ("algo", "env", "controller", "eval_kwargs"):
         if key not in doc:
             raise ValueError(f"{os.fspath(path)!r} lacks {key!r}")
-    for key in ("normalization", "action_map"):
+    for key in ("normalization", "action_map", "features"):
         part = doc.get(key)
         if part is not None and not _finite_numbers(part):
             raise ValueError(f"{os.fspath(path)!r}: {key} holds a non-finite number")
@@ -172,5 +186,6 @@ def policy_from_files(model_path: str | os.PathLike) -> tuple[SB3Policy, dict[st
         model,
         None if norm is None else ObsNormalization.from_dict(norm),
         action_map_from_dict(doc.get("action_map")),
+        features_from_dict(doc.get("features")),
     )
     return policy, doc

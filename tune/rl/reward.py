@@ -27,6 +27,11 @@ HEADING_WEIGHT = 0.2  # per rad, the tuner's heading weight relative to position
 EFFORT_WEIGHT = 0.01  # per unit squared action: a tie-breaker towards smooth torques
 
 
+def reward_weights() -> dict[str, float]:
+    """The weights of the tracking reward's terms (for ``policy.json``)."""
+    return {"position": 1.0, "heading": HEADING_WEIGHT, "effort": EFFORT_WEIGHT}
+
+
 class TrackingReward(VecEnvWrapper):
     """Replace a :class:`wmr_gym.sb3.WMRVecEnv`'s rewards (torque mode) by the tracking reward.
 

@@ -1,8 +1,10 @@
 """Training a learned baseline on the compiled batch (imports stable-baselines3 and torch).
 
 The stack: :class:`wmr_gym.sb3.WMRVecEnv` over the fair configuration (:mod:`tune.rl.config`),
-then :class:`~tune.rl.reward.TrackingReward` (torque mode), :class:`MappedActions` (the action map), SB3's ``VecMonitor`` (episode returns) and ``VecNormalize`` (observations and rewards, the
-zoo's ``normalize: true``). :class:`TrainLog` records every ended episode's return and the
+then, in torque mode, :class:`~tune.rl.reward.TrackingReward` and :class:`ExtendedObservations`
+(the features of :mod:`tune.rl.features`), :class:`MappedActions` (the action map), SB3's
+``VecMonitor`` (episode returns) and ``VecNormalize`` (observations and rewards, the zoo's
+``normalize: true``). :class:`TrainLog` records every ended episode's return and the
 kernel's metrics and drives the progress bar.
 """
 
@@ -16,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNormalize
 from tqdm import tqdm
@@ -28,8 +31,9 @@ from wmr_gym.scenarios import Scenario
 
 from . import config
 from .algos import make_model
+from .features import ReferenceRates, features_from_dict
 from .policy import CubicTorques, GainsMap, ObsNormalization, SB3Policy
-from .reward import TrackingReward
+from .reward import TrackingReward, reward_weights
 
 LOG_COLUMNS = (
     "timesteps",
@@ -40,12 +44,14 @@ LOG_COLUMNS = (
     "itae_position",
     "diverged",
 )
+VALIDATION_METRICS = ("itae_position", "final_position_error")  # selection: their medians
 VALIDATION_COLUMNS = (
     "timesteps",
     "median_itae_position",
     "median_final_position_error",
     "diverged",
     "best",
+    "seconds",
 )
 
 
@@ -65,6 +71,48 @@ class MappedActions(VecEnvWrapper):
 
     def step_wait(self):
         return self.venv.step_wait()
+
+
+class ExtendedObservations(VecEnvWrapper):
+    """A torque-mode :class:`wmr_gym.sb3.WMRVecEnv` (or a wrapper of it) whose observations carry
+    :data:`~tune.rl.features.FEATURE_NAMES` (:class:`~tune.rl.features.ReferenceRates`, which the
+    evaluation's :class:`~tune.rl.policy.SB3Policy` applies too), terminal observations
+    included.
+
+    :param venv: the vector env.
+    :param period: its decision period [s].
+    """
+
+    def __init__(self, venv, period: float):
+        self.features = ReferenceRates(venv.num_envs, period)
+        space = extended_space(venv.observation_space, self.features.names)
+        super().__init__(venv, observation_space=space)
+
+    def reset(self):
+        obs = self.venv.reset()
+        return self.features(obs, np.ones(self.num_envs, dtype=bool))
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        ended = np.flatnonzero(dones)
+        if ended.size:
+            last = np.stack([infos[i]["terminal_observation"] for i in ended])
+            for i, row in zip(ended, self.features.peek(last, ended), strict=True):
+                infos[i]["terminal_observation"] = row
+        return self.features(obs, np.asarray(dones, dtype=bool)), rewards, dones, infos
+
+
+def extended_space(space: spaces.Box, names: tuple[str, ...]) -> spaces.Box:
+    """The observation space with the features appended (e3 in [-pi, pi], the fine errors in
+    [-1, 1], the others unbounded)."""
+    bound = {"e3": np.pi, "e1_fine": 1.0, "e2_fine": 1.0}
+    high = np.array([bound.get(name, np.inf) for name in names], dtype=np.float32)
+    return spaces.Box(
+        np.concatenate([space.low, -high]), np.concatenate([space.high, high]), dtype=np.float32
+    )
 
 
 class TrainLog(BaseCallback):
@@ -137,10 +185,12 @@ def validation_score(policy: SB3Policy, controller: str, eval_kwargs: dict, vari
 
 class BestOnValidation(BaseCallback):
     """Every ``every`` steps, and before the first, scores the deterministic policy (with the
-    observation normalisation of that moment and the action map) on the validation ``variants``
-    and keeps a copy of the policy's parameters and normalisation at the lowest median ITAE of
-    position (a diverged run counts first: fewer divergences always win). ``rows`` holds one
-    :data:`VALIDATION_COLUMNS` row per evaluation."""
+    observation features, the normalisation of that moment and the action map) on the
+    validation ``variants`` and keeps a copy of the policy's parameters and normalisation at the
+    lowest median of ``metric`` (``"itae_position"`` or ``"final_position_error"``; a diverged
+    run counts first: fewer divergences always win). ``rows`` holds one
+    :data:`VALIDATION_COLUMNS` row per evaluation (``seconds``: the wall time from the start of
+    training to the end of that evaluation)."""
 
     def __init__(
         self,
@@ -150,8 +200,14 @@ class BestOnValidation(BaseCallback):
         eval_kwargs: dict,
         normalized: VecNormalize,
         action_map: Any,
+        metric: str = "itae_position",
+        features: dict[str, Any] | None = None,
     ):
         super().__init__()
+        if metric not in VALIDATION_METRICS:
+            raise ValueError(f"metric must be one of {VALIDATION_METRICS}, got {metric!r}")
+        self.metric = metric
+        self.features = features
         self.every = every
         self.variants = variants
         self.controller = controller
@@ -164,19 +220,21 @@ class BestOnValidation(BaseCallback):
 
     def _evaluate(self) -> None:
         norm = normalization_of(self.normalized)
-        policy = SB3Policy(self.model, norm, self.action_map)
+        policy = SB3Policy(self.model, norm, self.action_map, features_from_dict(self.features))
         itae, error, diverged = validation_score(
             policy, self.controller, self.eval_kwargs, self.variants
         )
-        key = (diverged, itae)
+        key = (diverged, itae if self.metric == "itae_position" else error)
         better = self.best is None or key < self.best[0]
         if better:
             state = copy.deepcopy(self.model.policy.state_dict())
             self.best = (key, int(self.num_timesteps), state, norm)
-        self.rows.append((int(self.num_timesteps), itae, error, diverged, int(better)))
+        seconds = time.perf_counter() - self._start
+        self.rows.append((int(self.num_timesteps), itae, error, diverged, int(better), seconds))
         self._next = self.num_timesteps + self.every
 
     def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
         self._evaluate()  # the initial policy competes too
 
     def _on_step(self) -> bool:
@@ -238,10 +296,14 @@ def train(
     venv = WMRVecEnv(n_envs, **kwargs)
     venv.seed(seed)
     gamma = config.HYPERPARAMETERS[algo].get("gamma", 0.99)
+    features: dict[str, Any] | None = None
     if env == "torque":
         action_map = CubicTorques()
-        reward = TrackingReward(venv, config.TRAIN_LOST_BOUND, gamma)
-        wrapped = MappedActions(reward, action_map)
+        wrapped = TrackingReward(venv, config.TRAIN_LOST_BOUND, gamma)
+        if config.OBSERVATION_FEATURES[env]:
+            wrapped = ExtendedObservations(wrapped, venv.get_attr("config", indices=0)[0].period)
+            features = wrapped.features.to_dict()
+        wrapped = MappedActions(wrapped, action_map)
     else:
         action_map = GainsMap(type(centre).normalize(centre.to_array()), config.GAINS_SCALE)
         wrapped = MappedActions(venv, action_map)
@@ -268,7 +330,14 @@ def train(
         )
         callbacks.append(
             BestOnValidation(
-                every, variants, kwargs["controller"], eval_kwargs, normalized, action_map
+                every,
+                variants,
+                kwargs["controller"],
+                eval_kwargs,
+                normalized,
+                action_map,
+                config.VALIDATION_METRIC[env],
+                features,
             )
         )
     start = time.perf_counter()
@@ -284,15 +353,18 @@ def train(
         chooser = callbacks[1]
         best_timesteps, norm = chooser.restore_best()
         validation_rows = chooser.rows
+        metric = chooser.metric
+        column = VALIDATION_COLUMNS.index(f"median_{metric}")
         selection = {
-            "criterion": "lowest median ITAE of position on the validation variants",
+            "criterion": f"lowest median {metric} on the validation variants",
+            "metric": metric,
             "split": "train",
             "set_seed": config.VALIDATION_SET_SEED,
             "variants": validation_variants,
             "eval_every": every,
             "best_timesteps": best_timesteps,
-            "best_median_itae_position": chooser.best[0][1],
-            "initial_median_itae_position": chooser.rows[0][1],
+            f"best_median_{metric}": chooser.best[0][1],
+            f"initial_median_{metric}": chooser.rows[0][column],
         }
     doc = {
         "algo": algo,
@@ -311,6 +383,8 @@ def train(
         "wall_time_s": wall,
         "normalization": norm.to_dict(),
         "action_map": action_map.to_dict(),
+        "features": features,
+        "reward": reward_weights() if env == "torque" else "env",
         "centre_gains": None if centre is None else centre.to_dict(),
     }
     normalized.close()

@@ -2,13 +2,14 @@
 
 Outputs (each written atomically; an interrupt during the writes lets them finish, then exits
 with status 130): ``model.zip`` (SB3's), ``policy.json`` (the settings, the observation
-normalisation statistics and the action map, :mod:`tune.rl.policy`), ``train.csv`` (one row per
-training episode: timesteps, return of the training reward, length, the kernel's final position
-error [m], ITAE of position [m s^2], diverged), ``train.png`` and, when checkpoints were chosen on
-the validation variants (``--eval-every``), ``validation.csv`` (one row per evaluation:
-timesteps, median ITAE of position, median final position error, diverged runs, whether it was
-the best so far). Bad input, and an ``--out`` that
-cannot be written, exit with status 2 before any training; the folder is locked while training.
+normalisation statistics, the observation features and the action map, :mod:`tune.rl.policy`),
+``train.csv`` (one row per training episode: timesteps, return of the training reward, length,
+the kernel's final position error [m], ITAE of position [m s^2], diverged), ``train.png`` and,
+when checkpoints were chosen on the validation variants (``--eval-every``), ``validation.csv``
+(one row per evaluation: timesteps, median ITAE of position, median final position error,
+diverged runs, whether it was the best so far, wall seconds since training started). Bad input,
+and an ``--out`` that cannot be written, exit with status 2 before any training; the folder is
+locked while training.
 """
 
 from __future__ import annotations
@@ -160,10 +161,11 @@ def run(args: argparse.Namespace) -> int:
     written = list(OUTPUTS)
     if selection is not None:
         written.append(VALIDATION_FILE)
+        metric = selection["metric"]
         print(
-            f"validation: median ITAE {selection['best_median_itae_position']:.4g} at "
+            f"validation: median {metric} {selection[f'best_median_{metric}']:.4g} at "
             f"{selection['best_timesteps']} steps (initial policy "
-            f"{selection['initial_median_itae_position']:.4g}); that checkpoint is saved"
+            f"{selection[f'initial_median_{metric}']:.4g}); that checkpoint is saved"
         )
     print(f"wrote {', '.join(written)} to {out}")
     return 0
