@@ -212,7 +212,8 @@ def test_torque_features_are_the_same_in_training_and_evaluation_and_mean_what_t
         np.testing.assert_array_equal(obs[0], seen)
         venv.step_async(_probe_action(seen)[None])
         obs, _, dones, infos = venv.step_wait()
-    assert dones[0] and infos[0]["terminal_observation"].shape == obs[0].shape == (13,)
+    width = 8 + len(FEATURE_NAMES)
+    assert dones[0] and infos[0]["terminal_observation"].shape == obs[0].shape == (width,)
     assert np.all(obs[0][8 + np.array([2, 3])] == 0)  # the next episode: no predecessor yet
     seen = np.array(model.seen)
     e1, e2, s3, c3, v, w, v_r, w_r = seen[:, :8].T
@@ -220,9 +221,26 @@ def test_torque_features_are_the_same_in_training_and_evaluation_and_mean_what_t
     np.testing.assert_allclose(named["v_error"], v_r - v, atol=1e-6)
     np.testing.assert_allclose(named["omega_error"], w_r - w, atol=1e-6)
     np.testing.assert_allclose(named["e3"], np.arctan2(s3, c3), atol=1e-6)
+    np.testing.assert_allclose(named["e1_fine"], np.tanh(e1 / 0.05), atol=1e-6)
+    np.testing.assert_allclose(named["e2_fine"], np.tanh(e2 / 0.05), atol=1e-6)
     # backward differences over 10 ms: the derivative 5 ms earlier, to float32 rounding
     exact = scenario.reference(0.01 * np.arange(1, len(seen)) - 0.005)[:, 5:7]
     assert named["v_r_dot"][0] == named["omega_r_dot"][0] == 0
     assert np.ptp(exact[:, 1]) > 0.1  # the reference turns
     np.testing.assert_allclose(named["v_r_dot"][1:], exact[:, 0], atol=1e-3)
     np.testing.assert_allclose(named["omega_r_dot"][1:], exact[:, 1], atol=1e-3)
+
+
+def test_feature_records_round_trip_and_subsets_keep_their_order():
+    from tune.rl.features import ReferenceRates, features_from_dict
+
+    rates = ReferenceRates(1, 0.01, ("v_error", "e3"))
+    again = features_from_dict(json.loads(json.dumps(rates.to_dict())))
+    obs = np.array([[0.1, -0.2, 0.0, 1.0, 0.5, 0.0, 1.0, 0.2]])
+    start = np.ones(1, dtype=bool)
+    np.testing.assert_array_equal(again(obs, start), rates(obs, start))
+    assert again(obs, start).shape == (1, 10) and again.names == ("v_error", "e3")
+    with pytest.raises(ValueError, match="subsequence"):
+        ReferenceRates(1, 0.01, ("e3", "v_error"))
+    with pytest.raises(ValueError, match="unknown observation features"):
+        features_from_dict({"kind": "other"})
