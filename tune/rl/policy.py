@@ -1,18 +1,22 @@
 """A trained SB3 model as a predictor of :func:`wmr_gym.policies.run_policy`, with what it was
-trained with: the observation normalisation and, in gains mode, the map from its action to the
-env's gains action. Both are plain data, saved as ``policy.json`` beside ``model.zip`` (SB3's
-``VecNormalize.save`` would pickle them; nothing here loads a pickle of ours)."""
+trained with: the observation features it was given (torque mode, :mod:`tune.rl.features`), the
+observation normalisation and the map from its action to the env's action. All are plain data,
+saved as ``policy.json`` beside ``model.zip`` (SB3's ``VecNormalize.save`` would pickle them;
+nothing here loads a pickle of ours)."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .features import ReferenceRates, features_from_dict
 
 POLICY_FILE = "policy.json"
 POLICY_FORMAT = 1
@@ -90,23 +94,30 @@ def action_map_from_dict(doc: dict[str, Any] | None) -> GainsMap | CubicTorques 
 
 
 class SB3Policy:
-    """An SB3 model's deterministic action for an env observation: the observation normalised as
-    in training, the model's deterministic action (SB3's ``predict(deterministic=True)``, computed
-    by :class:`~tune.rl.forward.DeterministicActor` so that it is the same on every machine), and
-    the action map it was trained with, if any. The weights are read when it is built."""
+    """An SB3 model's deterministic action for an env observation: the observation extended by
+    the features it was trained with (if any; ``episode_start`` must then mark each episode's
+    first observation, as :func:`~wmr_gym.policies.run_policy` and SB3's ``evaluate_policy``
+    do), normalised as in training, the model's deterministic action (SB3's
+    ``predict(deterministic=True)``, computed by :class:`~tune.rl.forward.DeterministicActor` so
+    that it is the same on every machine), and the action map it was trained with, if any. The
+    weights are read when it is built."""
 
     def __init__(
         self,
         model: Any,
         normalization: ObsNormalization | None = None,
         action_map: Any = None,
+        features: ReferenceRates | None = None,
+        actor: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
         from .forward import DeterministicActor
 
         self.model = model
         self.normalization = normalization
         self.action_map = action_map
-        self.actor = DeterministicActor.from_model(model)
+        self.features = features
+        # the model's actor, or any map from one (normalised) observation to an action
+        self.actor = DeterministicActor.from_model(model) if actor is None else actor
 
     def predict(
         self,
@@ -117,7 +128,14 @@ class SB3Policy:
     ) -> tuple[np.ndarray, Any]:
         if not deterministic:
             raise ValueError("SB3Policy gives the deterministic action only (deterministic=True)")
-        obs = observation if self.normalization is None else self.normalization(observation)
+        obs = observation
+        if self.features is not None:
+            single = np.ndim(observation) == 1
+            batch = np.atleast_2d(observation)
+            starts = np.zeros(len(batch), dtype=bool) if episode_start is None else episode_start
+            obs = self.features(batch, starts)
+            obs = obs[0] if single else obs
+        obs = obs if self.normalization is None else self.normalization(obs)
         obs = np.asarray(obs)
         if obs.ndim == 1:
             action = self.actor(obs)
@@ -148,7 +166,7 @@ def read_policy_file(model_path: str | os.PathLike) -> dict[str, Any]:
     for key in ("algo", "env", "controller", "eval_kwargs"):
         if key not in doc:
             raise ValueError(f"{os.fspath(path)!r} lacks {key!r}")
-    for key in ("normalization", "action_map"):
+    for key in ("normalization", "action_map", "features"):
         part = doc.get(key)
         if part is not None and not _finite_numbers(part):
             raise ValueError(f"{os.fspath(path)!r}: {key} holds a non-finite number")
@@ -181,5 +199,6 @@ def policy_from_files(model_path: str | os.PathLike) -> tuple[SB3Policy, dict[st
         model,
         None if norm is None else ObsNormalization.from_dict(norm),
         action_map_from_dict(doc.get("action_map")),
+        features_from_dict(doc.get("features")),
     )
     return policy, doc
