@@ -2,13 +2,14 @@
 
 torch's CPU kernels round a float32 matrix product differently on different processors (their
 vector width sets the order of the sums), and the closed loop of a torque policy amplifies that
-last-bit difference: the committed torque policy's final error on ``paper-origin`` was 0.0225 m
+last-bit difference: the previous torque policy's final error on ``paper-origin`` was 0.0225 m
 on the machine that trained it and 0.0082 m on an AMD EPYC, from the same weights. So the
 evaluation does not call torch. :class:`DeterministicActor` takes the policy's weights (float32,
 exact in float64) and evaluates its actor network in float64, each dot product summed in one
 fixed order by a compiled loop that no vectorizer reorders, and squashes or clips the result as
 SB3's ``predict(deterministic=True)`` does. Its actions equal SB3's to float32 precision
-(tests/test_rl.py) and are the same, bit for bit, on any IEEE-754 machine.
+(tests/test_rl_forward.py) and do not depend on the CPU's vector instructions (tanh is the C
+library's).
 """
 
 from __future__ import annotations

@@ -217,9 +217,9 @@ def _close_decisions(ms, ep, horizon, settings):
         values[VALUE.reward] = values[VALUE.capped_cost] - (penalty if terminated else capped)
         values[VALUE.capped_cost] = capped
         ep.reward32[i] = values[VALUE.reward]
-        ep.done[i] = terminated or flags[FLAG.truncated]
-        if ep.done[i]:
-            done += 1
+        finished = terminated or flags[FLAG.truncated]
+        ep.done[i] = finished
+        done += finished
         if terminated or at_horizon:
             ended += 1
             if lost:
