@@ -9,7 +9,8 @@ import pytest
 
 import wmr_gym
 from wmr_gym.cost import cost_from_metrics
-from wmr_gym.policies import FixedGains, run_policy
+from wmr_gym.envs import WMREnv
+from wmr_gym.policies import FixedGains, run_policies, run_policy
 
 
 @pytest.mark.parametrize("scenario", ["paper-origin", "circle"])
@@ -42,3 +43,47 @@ def test_fixed_gains_answer_a_batch_of_observations():
     actions, state = policy.predict(np.zeros((3, 10), dtype=np.float32))
     assert actions.shape == (3, 5) and state is None
     np.testing.assert_array_equal(actions[1], policy.action)
+
+
+class _Feedback:
+    """A torque predictor acting on each observation row alone (e1, e2 and the heading)."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+        action = np.clip(np.column_stack([obs[:, 0] + obs[:, 2], obs[:, 0] - obs[:, 2]]), -1, 1)
+        return (action[0] if np.ndim(observation) == 1 else action), state
+
+
+def _single_env_episode(predictor, scenario, **env_kwargs):
+    """The episode by hand through the single env: (metrics, return, trajectory rows)."""
+    env = WMREnv("torque", scenario, **env_kwargs)
+    obs, _ = env.reset(seed=0)
+    total, rows = 0.0, []
+    while True:
+        action, _ = predictor.predict(obs)
+        t, true_state = env.time, env.state
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        rows.append([t, *true_state, *action, reward])
+        if terminated or truncated:
+            return info["metrics"], total, np.array(rows)
+
+
+def test_a_batch_of_scenarios_runs_each_as_the_single_env_does():
+    """Two durations (the 20-s named scenarios and 10-s variants of a set), robots lost at a
+    1 m bound at different steps and others not: each run is its single-env episode, bit for
+    bit."""
+    variants = wmr_gym.ScenarioSet("nominal", "train", 0).draw(6)
+    scenarios = ["paper-origin", "circle", "figure-eight", *variants]
+    kwargs = {"torque_limit": 0.3, "max_position_error": 1.0}
+    runs = run_policies(_Feedback(), scenarios, "torque", record=True, **kwargs)
+    lengths = set()
+    for scenario, run in zip(scenarios, runs, strict=True):
+        metrics, total, rows = _single_env_episode(_Feedback(), scenario, **kwargs)
+        assert run.metrics == metrics
+        assert run.episode_return == total
+        np.testing.assert_array_equal(run.trajectory, rows)
+        lengths.add(len(rows))
+    assert len(lengths) > 4, "the episodes end at different steps"
+    assert any(run.metrics["diverged"] for run in runs)
+    assert not all(run.metrics["diverged"] for run in runs)

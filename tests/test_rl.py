@@ -186,15 +186,16 @@ def _probe_action(obs):
 
 
 class _Recorder:
-    """An actor whose action is :func:`_probe_action` of the observation it is given, which it
-    keeps."""
+    """An actor of a batch of one observation: its action is :func:`_probe_action` of the
+    observation, which it keeps."""
 
     def __init__(self):
         self.seen = []
 
     def __call__(self, obs):
-        self.seen.append(np.array(obs))
-        return _probe_action(obs)
+        (row,) = obs
+        self.seen.append(np.array(row))
+        return _probe_action(row)[None]
 
 
 def test_torque_features_are_the_same_in_training_and_evaluation_and_mean_what_they_say():

@@ -56,6 +56,7 @@ def test_actions_equal_sb3s_deterministic_predict(cls, kwargs):
     obs = observations(env.observation_space, 200, 5)
     expected, _ = model.predict(obs, deterministic=True)
     ours = np.stack([actor(o) for o in obs])
+    np.testing.assert_array_equal(actor(obs), ours)  # a batch: each row as if alone
     assert np.all(np.abs(ours) <= 1.0)
     np.testing.assert_allclose(ours, expected, rtol=2e-5, atol=2e-5)
     near_edge = np.mean(np.abs(expected) > 0.9)
@@ -77,7 +78,7 @@ def test_dense_sums_in_index_order():
     weights = rng.normal(size=(7, 300)) * 10.0 ** rng.integers(-6, 6, size=(7, 300))
     bias = rng.normal(size=7)
     x = rng.normal(size=300)
-    out = _dense(weights, bias, x)
+    out = _dense(np.ascontiguousarray(weights.T), bias, x[None])[0]
     for i in range(7):
         total = 0.0
         for j in range(300):

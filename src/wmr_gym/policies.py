@@ -9,15 +9,15 @@ A predictor follows stable-baselines3's ``evaluate_policy`` convention:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
 from .controllers import Gains
-from .envs import WMREnv
-from .scenarios import Scenario
+from .envs import WMRVectorEnv
+from .scenarios import Scenario, get_scenario
 
 
 class Predictor(Protocol):
@@ -96,40 +96,103 @@ def run_policy(
 ) -> PolicyRun:
     """Roll ``predictor`` deterministically through ``WMREnv(controller, scenario,
     **env_kwargs)`` from the scenario's start to its horizon (or divergence) and return the
-    episode's metrics from ``info["metrics"]``.
+    episode's metrics from ``info["metrics"]``: :func:`run_policies` of one scenario.
 
     ``observe`` maps the env's observation to the predictor's input (e.g. the observation
     normalisation a policy was trained with); default the identity.
     """
-    env = WMREnv(controller, scenario, **env_kwargs)
-    obs, _ = env.reset(seed=0)
+    return run_policies(
+        predictor, [scenario], controller, record=record, observe=observe, **env_kwargs
+    )[0]
+
+
+def run_policies(
+    predictor: Predictor,
+    scenarios: Sequence[str | Scenario],
+    controller: str,
+    *,
+    record: bool = False,
+    observe: Callable[[np.ndarray], np.ndarray] | None = None,
+    **env_kwargs: Any,
+) -> list[PolicyRun]:
+    """One :class:`PolicyRun` per scenario, in order: each scenario's episode as
+    :func:`run_policy` describes it, the scenarios of one duration stepped together by a
+    :class:`~wmr_gym.envs.WMRVectorEnv` and the predictor given their observations as one batch
+    (one row each, ``episode_start`` set on the first). Each member is seeded 0 as the single
+    env's ``reset(seed=0)``, so a run is the single env's episode sample for sample whenever the
+    predictor acts on each row alone; a member whose episode has ended (by divergence, before
+    the others) keeps being stepped by the batch, and what it does then is discarded.
+    """
+    resolved = [get_scenario(s) for s in scenarios]
+    runs: list[PolicyRun | None] = [None] * len(resolved)
+    by_duration: dict[float, list[int]] = {}
+    for i, scenario in enumerate(resolved):
+        by_duration.setdefault(scenario.duration, []).append(i)
+    for members in by_duration.values():
+        group = [resolved[i] for i in members]
+        for i, run in zip(
+            members,
+            _run_batch(predictor, group, controller, record, observe, env_kwargs),
+            strict=True,
+        ):
+            runs[i] = run
+    return runs
+
+
+def _run_batch(
+    predictor: Predictor,
+    scenarios: list[Scenario],
+    controller: str,
+    record: bool,
+    observe: Callable[[np.ndarray], np.ndarray] | None,
+    env_kwargs: dict[str, Any],
+) -> list[PolicyRun]:
+    n = len(scenarios)
+    env = WMRVectorEnv(n, controller, scenarios, **env_kwargs)
+    obs, _ = env.reset(seed=[0] * n)
+    k = env.single_action_space.shape[0]
     columns = (
         ("t", "x", "y", "theta", "v", "omega")
-        + tuple(f"action_{j}" for j in range(env.action_space.shape[0]))
+        + tuple(f"action_{j}" for j in range(k))
         + ("reward",)
     )
-    rows: list[list[float]] = []
+    rows: list[np.ndarray] = []
+    metrics: list[dict[str, Any] | None] = [None] * n
+    lengths = np.zeros(n, dtype=np.int64)
+    totals = np.zeros(n)
+    running = np.ones(n, dtype=bool)
     state = None
-    start = np.ones(1, dtype=bool)
-    total = 0.0
-    while True:
+    start = np.ones(n, dtype=bool)
+    steps = 0
+    while running.any():
         seen = obs if observe is None else observe(obs)
         action, state = predictor.predict(
             seen, state=state, episode_start=start, deterministic=True
         )
-        start = np.zeros(1, dtype=bool)
-        action = np.asarray(action, dtype=np.float64).reshape(env.action_space.shape)
-        time, true_state = env.time, env.state
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
+        start = np.zeros(n, dtype=bool)
+        action = np.asarray(action, dtype=np.float64).reshape(n, k)
         if record:
-            rows.append([time, *true_state.tolist(), *action.tolist(), reward])
-        if terminated or truncated:
-            break
+            rows.append(np.column_stack([env.times, env.states, action]))
+        obs, reward, terminated, truncated, _ = env.step(action)
+        totals[running] += reward[running]
+        steps += 1
+        if record:
+            rows[-1] = np.column_stack([rows[-1], reward])
+        ended = running & (terminated | truncated)
+        if ended.any():
+            found = env.ended_metrics()
+            for i in np.flatnonzero(ended):
+                metrics[i] = found[int(i)]
+                lengths[i] = steps
+            running &= ~ended
     env.close()
-    return PolicyRun(
-        metrics=info["metrics"],
-        episode_return=total,
-        columns=columns,
-        trajectory=np.array(rows) if record else None,
-    )
+    table = np.stack(rows, axis=1) if record else None
+    return [
+        PolicyRun(
+            metrics=metrics[i],
+            episode_return=float(totals[i]),
+            columns=columns,
+            trajectory=None if table is None else table[i, : lengths[i]],
+        )
+        for i in range(n)
+    ]

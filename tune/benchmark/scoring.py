@@ -142,22 +142,21 @@ def score_policy_row(row: Row, held_out: int) -> dict:
     """``{column: Score}`` of a policy row: each column's episodes through
     :func:`wmr_gym.policies.run_policy` (deterministic actions, the env the policy was scored in
     at training: its ``eval_kwargs``), the env's metrics and the tuner's cost of them."""
-    from wmr_gym.policies import run_policy
+    from wmr_gym.policies import run_policies
 
     policy, doc = row.source["policy"], row.source["doc"]
     kwargs = dict(doc.get("eval_kwargs") or {})
 
-    def run(scenario) -> dict:
-        metrics = run_policy(policy, scenario, row.controller, **kwargs).metrics
-        return {k: float(v) for k, v in metrics.items()}
+    def run(scenarios: list) -> list[dict]:
+        runs = run_policies(policy, scenarios, row.controller, **kwargs)
+        return [{k: float(v) for k, v in r.metrics.items()} for r in runs]
 
     out = {}
-    for column in plan.LIMITED:
-        if column.held_out_statistic is None:
-            m = run(column.scenario)
-            out[column] = _combine([m], [float(cost_from_metrics(m))], m["diverged"])
+    named = [column for column in plan.LIMITED if column.held_out_statistic is None]
+    for column, m in zip(named, run([column.scenario for column in named]), strict=True):
+        out[column] = _combine([m], [float(cost_from_metrics(m))], m["diverged"])
     held = [c for c in plan.LIMITED if c.held_out_statistic is not None]
-    runs = [run(v) for v in held_out_variants(held_out)]
+    runs = run(held_out_variants(held_out))
     metrics = {k: np.array([r[k] for r in runs]) for k in runs[0]}
     cost = np.asarray(cost_from_metrics(metrics), dtype=float)
     stats = variant_statistics(metrics, cost, STATISTIC_METRICS)

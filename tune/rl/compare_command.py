@@ -15,7 +15,7 @@ import numpy as np
 
 import wmr_gym
 from wmr_gym.atomic import write_atomic_text
-from wmr_gym.policies import FixedGains, run_policy
+from wmr_gym.policies import FixedGains, run_policies
 
 from .. import report
 from ..errors import CliError
@@ -62,10 +62,9 @@ def add_parser(sub) -> None:
 def score(predictor, controller: str, eval_kwargs: dict, variants: list) -> dict[str, Any]:
     """The predictor's metrics on each named scenario and, per variant and summarised (median
     and 95th percentile over the variants), on the held-out ones."""
-    named = {
-        s: run_policy(predictor, s, controller, **eval_kwargs).metrics for s in NAMED_SCENARIOS
-    }
-    runs = [run_policy(predictor, v, controller, **eval_kwargs).metrics for v in variants]
+    every = run_policies(predictor, [*NAMED_SCENARIOS, *variants], controller, **eval_kwargs)
+    named = {s: run.metrics for s, run in zip(NAMED_SCENARIOS, every, strict=False)}
+    runs = [run.metrics for run in every[len(NAMED_SCENARIOS) :]]
     per_variant = {m: [r[m] for r in runs] for m in VARIANT_METRICS}
     values = {
         m: np.array([r[m] for r in runs], dtype=float)

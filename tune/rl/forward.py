@@ -22,29 +22,34 @@ import numpy as np
 
 from wmr_gym._jit import jit
 
-# What a layer is: ("linear", weights (out, in), bias (out,)), ("relu",), ("tanh",) or
+# What a layer is: ("linear", transposed weights (in, out), bias (out,)), ("relu",), ("tanh",) or
 # ("clip", low, high).
 Layer = tuple
 
 
 @jit
-def _dense(weights, bias, x):
-    """weights @ x + bias, each entry summed over x in index order (float64)."""
-    out = np.empty(weights.shape[0])
-    for i in range(weights.shape[0]):
-        total = 0.0
-        row = weights[i]
-        for j in range(x.shape[0]):
-            total += row[j] * x[j]
-        out[i] = total + bias[i]
+def _dense(weights_t, bias, x):
+    """x @ weights_t + bias for a batch x (B, in), weights_t (in, out): each entry summed over
+    the inputs in index order (float64), from 0, then the bias added, whatever the batch. The
+    loop over outputs is the innermost, so it vectorises without reordering any sum."""
+    n, m = x.shape[0], weights_t.shape[1]
+    out = np.zeros((n, m))
+    for b in range(n):
+        for j in range(weights_t.shape[0]):
+            xj = x[b, j]
+            for i in range(m):
+                out[b, i] += weights_t[j, i] * xj
+        for i in range(m):
+            out[b, i] += bias[i]
     return out
 
 
 @jit
 def _tanh(x):
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        out[i] = math.tanh(x[i])  # the C library's tanh, not a vectorised one
+    out = np.empty_like(x)
+    for b in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            out[b, i] = math.tanh(x[b, i])  # the C library's tanh, not a vectorised one
     return out
 
 
@@ -61,7 +66,7 @@ def _layers(module: Any) -> list[Layer]:
             bias = np.zeros(weights.shape[0])
         else:
             bias = module.bias.detach().cpu().numpy().astype(np.float64)
-        return [("linear", np.ascontiguousarray(weights), bias)]
+        return [("linear", np.ascontiguousarray(weights.T), bias)]
     if isinstance(module, nn.ReLU):
         return [("relu",)]
     if isinstance(module, nn.Tanh):
@@ -110,9 +115,11 @@ class DeterministicActor:
         )
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """The action (float64) of one observation, which is first rounded to float32 as SB3
+        """The action (float64) of one observation (n_obs,), or the actions (B, k) of a batch
+        (B, n_obs), row by row the same; each observation is first rounded to float32 as SB3
         rounds it."""
-        x = np.asarray(observation, dtype=np.float32).astype(np.float64).ravel()
+        single = np.ndim(observation) == 1
+        x = np.atleast_2d(np.asarray(observation, dtype=np.float32)).astype(np.float64)
         for layer in self.layers:
             kind = layer[0]
             if kind == "linear":
@@ -124,5 +131,7 @@ class DeterministicActor:
             else:
                 x = np.clip(x, layer[1], layer[2])
         if self.output == "squash":
-            return self.low + 0.5 * (x + 1.0) * (self.high - self.low)
-        return np.clip(x, self.low, self.high)
+            x = self.low + 0.5 * (x + 1.0) * (self.high - self.low)
+        else:
+            x = np.clip(x, self.low, self.high)
+        return x[0] if single else x

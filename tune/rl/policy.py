@@ -116,7 +116,8 @@ class SB3Policy:
         self.normalization = normalization
         self.action_map = action_map
         self.features = features
-        # the model's actor, or any map from one (normalised) observation to an action
+        # the model's actor, or any map from (normalised) observations, one or a batch (B, n),
+        # to their actions, one or (B, k)
         self.actor = DeterministicActor.from_model(model) if actor is None else actor
 
     def predict(
@@ -136,11 +137,7 @@ class SB3Policy:
             obs = self.features(batch, starts)
             obs = obs[0] if single else obs
         obs = obs if self.normalization is None else self.normalization(obs)
-        obs = np.asarray(obs)
-        if obs.ndim == 1:
-            action = self.actor(obs)
-        else:  # a batch of observations, one per row
-            action = np.stack([self.actor(row) for row in obs])
+        action = self.actor(np.asarray(obs))  # one observation, or a batch of one per row
         if self.action_map is not None:
             action = self.action_map(action)
         return action, state

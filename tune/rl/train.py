@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNorma
 from tqdm import tqdm
 
 from wmr_gym.controllers import Gains
-from wmr_gym.policies import run_policy
+from wmr_gym.policies import run_policies
 from wmr_gym.sb3 import WMRVecEnv
 from wmr_gym.scenario_sets import ScenarioSet
 from wmr_gym.scenarios import Scenario
@@ -174,8 +174,8 @@ def normalization_of(normalized: VecNormalize) -> ObsNormalization:
 
 def validation_score(policy: SB3Policy, controller: str, eval_kwargs: dict, variants: list):
     """(median ITAE of position [m s^2], median final position error [m], diverged count) of
-    ``policy`` over ``variants``, each run by the one evaluation path."""
-    runs = [run_policy(policy, v, controller, **eval_kwargs).metrics for v in variants]
+    ``policy`` over ``variants``, run as one batch by the one evaluation path."""
+    runs = [run.metrics for run in run_policies(policy, variants, controller, **eval_kwargs)]
     return (
         float(np.median([m["itae_position"] for m in runs])),
         float(np.median([m["final_position_error"] for m in runs])),

@@ -153,6 +153,12 @@ class WMRVectorEnv(VectorEnv):
         """A copy of the (num_envs, 5) true states (x, y, theta, v, omega)."""
         return self._robots.state.copy()
 
+    @property
+    def times(self) -> np.ndarray:
+        """Time [s] of each member's current observation, (num_envs,) float64 (``WMREnv.time``)."""
+        r = self._robots
+        return np.minimum(r.member_state.k1, r.n_steps) * self.config.dt
+
     def _seed(self, seed: int | Sequence[int] | None) -> None:
         if seed is None:
             if self._rngs is None:
