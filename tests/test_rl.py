@@ -245,3 +245,42 @@ def test_feature_records_round_trip_and_subsets_keep_their_order():
         ReferenceRates(1, 0.01, ("e3", "v_error"))
     with pytest.raises(ValueError, match="unknown observation features"):
         features_from_dict({"kind": "other"})
+
+
+def test_tracking_reward_is_its_formula_and_charges_a_lost_robot_to_the_horizon():
+    """Against the reward's formula by hand (math.tanh), on two robots: one tracking, one
+    spinning in place until it is lost at a 0.5 m bound."""
+    import math
+
+    from tune.rl.reward import TrackingReward, position_cost
+    from wmr_gym.sb3 import WMRVecEnv
+
+    def cost(e):
+        return e + 9.0 * 0.05 * math.tanh(e / 0.05)
+
+    assert position_cost(1e-6) == pytest.approx(1e-5, rel=1e-6)  # 10 times as steep near 0
+    assert position_cost(2.0) == pytest.approx(2.45, rel=1e-9)  # like e far out, plus 0.45 m
+    gamma, bound = 0.99, 0.5
+    venv = TrackingReward(
+        WMRVecEnv(2, "torque", torque_limit=0.3, max_position_error=bound), bound, gamma
+    )
+    obs = venv.reset()
+    actions = np.array([[0.3, 0.3], [1.0, -1.0]])  # the second spins in place
+    lost_at = None
+    for step in range(1, 200):
+        obs, rewards, dones, infos = venv.step(actions)
+        seen = infos[1]["terminal_observation"] if dones[1] else obs[1]
+        e1, e2, s3, c3 = (float(x) for x in seen[:4])
+        error = math.hypot(e1, e2)
+        expected = -(
+            cost(error) + 0.2 * abs(math.atan2(s3, c3)) + 0.01 * float(np.sum(actions[1] ** 2))
+        )
+        if dones[1]:
+            assert infos[1]["diverged"]
+            left = venv.horizon - step
+            expected -= cost(bound) * (1 - gamma**left) / (1 - gamma)
+            lost_at = step
+        assert rewards[1] == pytest.approx(expected, rel=1e-6)
+        if lost_at:
+            break
+    assert lost_at is not None and not dones[0]

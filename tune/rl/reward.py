@@ -6,11 +6,17 @@ unexplained factor of 0 to 10 on the same observation; the cost's divergence pen
 whole episode) also dominates SB3's reward normalisation long after the policy has stopped
 diverging. :class:`TrackingReward` is time-invariant instead, per decision:
 
-    r = -(e_p + heading |e3| + effort |a|^2)      (e_p [m], e3 [rad], a the action in [-1, 1]^2)
+    r = -(c(e_p) + heading |e3| + effort |a|^2)   (e_p [m], e3 [rad], a the action in [-1, 1]^2)
+    c(e) = e + fine s tanh(e / s)                  (s = ``FINE_SCALE`` [m], fine = ``FINE_WEIGHT``)
 
-and a robot that is lost or diverges is charged the discounted cost of staying at the lost bound
+c rises 1 + fine times as steeply over the last few s as far out, and like e beyond: with c = e,
+the returns' spread, over which SB3 normalises the rewards and PPO its advantages, is set by the
+metres of the starts' transients, and the steady offsets of a few centimetres that the policies
+kept (a static map whose output crosses the needed torque off zero error) changed a normalised
+reward by a few thousandths; a cost that flattens far out instead (s ln(1 + e / s), tried) made
+leaving the reference cheap, and the policy learned to. A robot that is lost or diverges is charged the discounted cost of staying at the lost bound
 (``lost_bound`` metres) for every decision left to the horizon,
-``lost_bound * (1 - gamma^left) / (1 - gamma)``, so that to the learner leaving is never cheaper
+``c(lost_bound) (1 - gamma^left) / (1 - gamma)``, so that to the learner leaving is never cheaper
 than tracking, while the penalty stays of the size of the returns (a flat 1e4 would dominate
 SB3's reward normalisation for the rest of the run). The
 metrics, and so every comparison, are unchanged: they are the kernel's, in ``info["metrics"]``.
@@ -25,11 +31,25 @@ from wmr_gym.envs.observation import OBS
 
 HEADING_WEIGHT = 0.2  # per rad, the tuner's heading weight relative to position
 EFFORT_WEIGHT = 0.01  # per unit squared action: a tie-breaker towards smooth torques
+FINE_WEIGHT = 9.0  # the position cost's extra slope near zero error, relative to far out
+FINE_SCALE = 0.05  # m: the error over which that extra slope fades
+
+
+def position_cost(error: np.ndarray | float) -> np.ndarray:
+    """c(e) = e + FINE_WEIGHT FINE_SCALE tanh(e / FINE_SCALE) [m] of position errors [m]."""
+    e = np.asarray(error, dtype=np.float64)
+    return e + FINE_WEIGHT * FINE_SCALE * np.tanh(e / FINE_SCALE)
 
 
 def reward_weights() -> dict[str, float]:
     """The weights of the tracking reward's terms (for ``policy.json``)."""
-    return {"position": 1.0, "heading": HEADING_WEIGHT, "effort": EFFORT_WEIGHT}
+    return {
+        "position": 1.0,
+        "position_fine": FINE_WEIGHT,
+        "position_fine_scale": FINE_SCALE,
+        "heading": HEADING_WEIGHT,
+        "effort": EFFORT_WEIGHT,
+    }
 
 
 class TrackingReward(VecEnvWrapper):
@@ -44,6 +64,7 @@ class TrackingReward(VecEnvWrapper):
         super().__init__(venv)
         self.lost_bound = float(lost_bound)
         self.gamma = float(gamma)
+        self._lost_cost = float(position_cost(self.lost_bound))
         self.horizon = int(venv.get_attr("episode_steps", indices=0)[0])
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
         self._actions = np.zeros((self.num_envs, 2))
@@ -65,10 +86,10 @@ class TrackingReward(VecEnvWrapper):
         error = np.hypot(seen[:, OBS.e1], seen[:, OBS.e2])
         heading = np.abs(np.arctan2(seen[:, OBS.sin_e3], seen[:, OBS.cos_e3]))
         effort = np.sum(self._actions**2, axis=1)
-        rewards = -(error + HEADING_WEIGHT * heading + EFFORT_WEIGHT * effort)
+        rewards = -(position_cost(error) + HEADING_WEIGHT * heading + EFFORT_WEIGHT * effort)
         for i in np.flatnonzero(dones):
             if infos[i]["diverged"]:  # lost or diverged: at the bound until the horizon
                 left = max(self.horizon - self.steps[i], 0)
-                rewards[i] -= self.lost_bound * (1.0 - self.gamma**left) / (1.0 - self.gamma)
+                rewards[i] -= self._lost_cost * (1.0 - self.gamma**left) / (1.0 - self.gamma)
             self.steps[i] = 0
         return obs, rewards.astype(np.float32), dones, infos
