@@ -1,7 +1,8 @@
 """One evaluation path for every controller: anything with SB3's ``predict`` (an SB3 model, a
 scheduled-gains policy, or :class:`FixedGains`, a fixed-gain controller as the constant
-gains-mode action) is rolled through the environment by :func:`run_policy`, which returns the
-metrics of ``wmr_gym.rollout`` (the env's ``info["metrics"]``).
+gains-mode action) is rolled through the environment by :func:`run_policy` (one scenario) or
+:func:`run_policies` (many, as one batch), which return the metrics of ``wmr_gym.rollout`` (the
+env's ``info["metrics"]``).
 
 A predictor follows stable-baselines3's ``evaluate_policy`` convention:
 ``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``.
@@ -94,9 +95,9 @@ def run_policy(
     observe: Callable[[np.ndarray], np.ndarray] | None = None,
     **env_kwargs: Any,
 ) -> PolicyRun:
-    """Roll ``predictor`` deterministically through ``WMREnv(controller, scenario,
-    **env_kwargs)`` from the scenario's start to its horizon (or divergence) and return the
-    episode's metrics from ``info["metrics"]``: :func:`run_policies` of one scenario.
+    """Roll ``predictor`` deterministically through the episode of ``WMREnv(controller,
+    scenario, **env_kwargs)`` from the scenario's start to its horizon (or divergence) and return
+    the episode's metrics, ``info["metrics"]``: :func:`run_policies` of one scenario.
 
     ``observe`` maps the env's observation to the predictor's input (e.g. the observation
     normalisation a policy was trained with); default the identity.
@@ -171,13 +172,12 @@ def _run_batch(
         )
         start = np.zeros(n, dtype=bool)
         action = np.asarray(action, dtype=np.float64).reshape(n, k)
-        if record:
-            rows.append(np.column_stack([env.times, env.states, action]))
+        before = np.column_stack([env.times, env.states, action]) if record else None
         obs, reward, terminated, truncated, _ = env.step(action)
         totals[running] += reward[running]
         steps += 1
         if record:
-            rows[-1] = np.column_stack([rows[-1], reward])
+            rows.append(np.column_stack([before, reward]))
         ended = running & (terminated | truncated)
         if ended.any():
             found = env.ended_metrics()

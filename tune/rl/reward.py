@@ -6,19 +6,20 @@ unexplained factor of 0 to 10 on the same observation; the cost's divergence pen
 whole episode) also dominates SB3's reward normalisation long after the policy has stopped
 diverging. :class:`TrackingReward` is time-invariant instead, per decision:
 
-    r = -(c(e_p) + heading |e3| + effort |a|^2)   (e_p [m], e3 [rad], a the action in [-1, 1]^2)
-    c(e) = e + fine s tanh(e / s)                  (s = ``FINE_SCALE`` [m], fine = ``FINE_WEIGHT``)
+    r = -(c(e_p) + heading |e3| + effort |a|^2)   (e_p [m], e3 [rad], a the torque action)
+    c(e) = e + w s tanh(e / s)                     (w = ``FINE_COST_WEIGHT``, s [m] =
+                                                    ``FINE_COST_SCALE``)
 
-c rises 1 + fine times as steeply over the last few s as far out, and like e beyond: with c = e,
+c rises 1 + w times as steeply over the last few s as far out, and like e beyond: with c = e,
 the returns' spread, over which SB3 normalises the rewards and PPO its advantages, is set by the
 metres of the starts' transients, and the steady offsets of a few centimetres that the policies
 kept (a static map whose output crosses the needed torque off zero error) changed a normalised
 reward by a few thousandths; a cost that flattens far out instead (s ln(1 + e / s), tried) made
-leaving the reference cheap, and the policy learned to. A robot that is lost or diverges is charged the discounted cost of staying at the lost bound
-(``lost_bound`` metres) for every decision left to the horizon,
-``c(lost_bound) (1 - gamma^left) / (1 - gamma)``, so that to the learner leaving is never cheaper
-than tracking, while the penalty stays of the size of the returns (a flat 1e4 would dominate
-SB3's reward normalisation for the rest of the run). The
+leaving the reference cheap, and the policy learned to. A robot that is lost or diverges is
+charged the discounted cost of staying at the lost bound (``lost_bound`` metres) for every
+decision left to the horizon, ``c(lost_bound) (1 - gamma^left) / (1 - gamma)``, so that to the
+learner leaving is never cheaper than tracking, while the penalty stays of the size of the
+returns (a flat 1e4 would dominate SB3's reward normalisation for the rest of the run). The
 metrics, and so every comparison, are unchanged: they are the kernel's, in ``info["metrics"]``.
 """
 
@@ -31,22 +32,23 @@ from wmr_gym.envs.observation import OBS
 
 HEADING_WEIGHT = 0.2  # per rad, the tuner's heading weight relative to position
 EFFORT_WEIGHT = 0.01  # per unit squared action: a tie-breaker towards smooth torques
-FINE_WEIGHT = 9.0  # the position cost's extra slope near zero error, relative to far out
-FINE_SCALE = 0.05  # m: the error over which that extra slope fades
+FINE_COST_WEIGHT = 9.0  # the position cost's extra slope near zero error, relative to far out
+FINE_COST_SCALE = 0.05  # m: the error over which that extra slope fades
 
 
 def position_cost(error: np.ndarray | float) -> np.ndarray:
-    """c(e) = e + FINE_WEIGHT FINE_SCALE tanh(e / FINE_SCALE) [m] of position errors [m]."""
+    """c(e) = e + w s tanh(e / s) [m] of position errors e [m] (w = ``FINE_COST_WEIGHT``,
+    s = ``FINE_COST_SCALE``)."""
     e = np.asarray(error, dtype=np.float64)
-    return e + FINE_WEIGHT * FINE_SCALE * np.tanh(e / FINE_SCALE)
+    return e + FINE_COST_WEIGHT * FINE_COST_SCALE * np.tanh(e / FINE_COST_SCALE)
 
 
 def reward_weights() -> dict[str, float]:
     """The weights of the tracking reward's terms (for ``policy.json``)."""
     return {
         "position": 1.0,
-        "position_fine": FINE_WEIGHT,
-        "position_fine_scale": FINE_SCALE,
+        "position_fine": FINE_COST_WEIGHT,
+        "position_fine_scale": FINE_COST_SCALE,
         "heading": HEADING_WEIGHT,
         "effort": EFFORT_WEIGHT,
     }
