@@ -7,11 +7,11 @@ Environment (README "RL baseline" gives the reasons):
 * torque mode: decisions every 10 ms (the env's default), 10-s training episodes drawn from the
   ``nominal`` set's training split (lines and sinusoids, starts 0-2 m and up to 60 deg off),
   a robot counted lost 5 m off the reference (the default 50 m only wastes samples), a
-  time-invariant tracking reward (:mod:`tune.rl.reward`), the env's observation extended by the
-  velocity errors, the reference accelerations and e3 (:mod:`tune.rl.features`,
-  ``OBSERVATION_FEATURES``), normalised by running statistics (SB3's ``VecNormalize``), and the
-  checkpoint of lowest median final position error on validation variants of the training split
-  saved (``EVAL_EVERY``, ``VALIDATION_METRIC``);
+  time-invariant tracking reward with a fine position cost (:mod:`tune.rl.reward`), the env's
+  observation extended by the velocity errors, the reference accelerations, e3 and the fine
+  position errors (:mod:`tune.rl.features`, ``OBSERVATION_FEATURES``), normalised by running
+  statistics (SB3's ``VecNormalize``), and the checkpoint of lowest median final position error
+  on validation variants of the training split saved (``EVAL_EVERY``, ``VALIDATION_METRIC``);
 * gains mode: backstepping's gains every 0.1 s, the action scheduling them around the gains tuned
   on the same training split (:class:`tune.rl.policy.GainsMap`), the env's default reward (minus
   the tuner's cost), so a zero action is the tuned controller.
@@ -111,8 +111,8 @@ EVAL_EVERY = {"gains": 10_000, "torque": 100_000}
 VALIDATION_METRIC = {"gains": "itae_position", "torque": "final_position_error"}
 
 # Observation features appended to the env's observation (tune.rl.features): the torque policy
-# is given the velocity errors, the reference accelerations and e3; the gains policy's
-# observation already holds the kinematic law's velocity errors z1, z2.
+# is given the velocity errors, the reference accelerations, e3 and the fine position errors;
+# the gains policy's observation already holds the kinematic law's velocity errors z1, z2.
 OBSERVATION_FEATURES = {"torque": True, "gains": False}
 
 N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
