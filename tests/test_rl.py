@@ -207,7 +207,7 @@ def test_torque_features_are_the_same_in_training_and_evaluation_and_mean_what_t
     model = _Recorder()
     scenario = wmr_gym.ScenarioSet("nominal", "train", 0).variant(1)  # a sinusoid or a line
     run_policy(SB3Policy(None, features=ReferenceRates(1, 0.01), actor=model), scenario, "torque")
-    venv = ExtendedObservations(WMRVecEnv(1, "torque", scenario=scenario), 0.01)
+    venv = ExtendedObservations(WMRVecEnv(1, "torque", scenario=scenario), ReferenceRates(1, 0.01))
     obs = venv.reset()
     for seen in model.seen:  # the batch, stepped with the same actions, observes the same
         np.testing.assert_array_equal(obs[0], seen)
@@ -245,6 +245,41 @@ def test_feature_records_round_trip_and_subsets_keep_their_order():
         ReferenceRates(1, 0.01, ("e3", "v_error"))
     with pytest.raises(ValueError, match="unknown observation features"):
         features_from_dict({"kind": "other"})
+
+
+def test_the_gains_policy_observes_the_tracking_errors_and_fine_errors_without_velocities():
+    from tune.rl import config
+    from tune.rl.features import ReferenceRates, features_from_dict
+    from tune.rl.policy import SB3Policy
+    from tune.rl.train import ExtendedObservations
+    from wmr_gym.envs import WMREnv
+    from wmr_gym.envs.observation import GAINS_NAMES
+    from wmr_gym.sb3 import WMRVecEnv
+
+    observed = config.OBSERVATION["gains"]
+    rates = ReferenceRates(1, 0.1, observed.features, observed.fine_scale, observed.drop)
+    rates = features_from_dict(json.loads(json.dumps(rates.to_dict())))
+    scenario = wmr_gym.ScenarioSet("nominal", "train", 0).variant(1)
+    seen = []
+
+    def actor(obs):  # fixed gains: the action 0, the centre of the gains' box
+        seen.append(np.array(obs[0]))
+        return np.zeros((1, 5))
+
+    run_policy(SB3Policy(None, features=rates, actor=actor), scenario, "backstepping")
+    seen = np.array(seen)
+    kept = ("e1", "e2", "sin_e3", "cos_e3", "z1", "z2")
+    assert seen.shape[1] == len(kept) + 2
+    env = WMREnv("backstepping", scenario=scenario)
+    obs, _ = env.reset(seed=0)
+    first = dict(zip(GAINS_NAMES, obs.astype(np.float64), strict=True))
+    np.testing.assert_array_equal(seen[0, :6], [first[name] for name in kept])
+    np.testing.assert_allclose(seen[:, 6:], np.tanh(seen[:, :2] / 0.005), atol=1e-6)
+    assert np.ptp(seen[:, 6]) > 1  # the errors cross the fine scale: the features resolve them
+    venv = ExtendedObservations(WMRVecEnv(1, "backstepping", scenario=scenario), rates)
+    assert venv.observation_space.shape == (8,) and venv.reset().shape == (1, 8)
+    with pytest.raises(ValueError, match="dropped entries must be among"):
+        ReferenceRates(1, 0.1, (), 0.005, ("speed",))
 
 
 def test_tracking_reward_is_its_formula_and_charges_a_lost_robot_to_the_horizon():

@@ -22,6 +22,7 @@ from ..errors import CliError
 from ..gains_io import resolve_gains_arg
 from ..paths import probe_folder
 from . import config, require_rl_extra
+from .schedule_command import load_schedule
 from .train_command import _deferred_interrupt, _int_in
 
 NAMED_SCENARIOS = ("paper-origin", "circle", "figure-eight")
@@ -46,6 +47,11 @@ def add_parser(sub) -> None:
         required=True,
         metavar="FILE.json",
         help=f"{config.GAINS_CONTROLLER} gains tuned on the training split",
+    )
+    p.add_argument(
+        "--schedule",
+        metavar="schedule.json",
+        help="a gain schedule of the position error (python -m tune rl schedule)",
     )
     p.add_argument(
         "--held-out",
@@ -84,8 +90,8 @@ def score(predictor, controller: str, eval_kwargs: dict, variants: list) -> dict
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.torque is None and args.gains is None:
-        raise CliError("give --torque MODEL.zip, --gains MODEL.zip or both")
+    if args.torque is None and args.gains is None and args.schedule is None:
+        raise CliError("give --torque MODEL.zip, --gains MODEL.zip, --schedule FILE or several")
     tuned = resolve_gains_arg(args.tuned_gains, config.GAINS_CONTROLLER)
     paper = wmr_gym.BacksteppingGains.paper()
     fixed = {}
@@ -94,14 +100,17 @@ def run(args: argparse.Namespace) -> int:
             fixed[name] = FixedGains(gains)
         except ValueError as exc:
             raise CliError(f"{name} gains: {exc}") from None
-    require_rl_extra()
-    from .evaluate_command import load_policy
+    schedule = None if args.schedule is None else load_schedule(args.schedule)
+    policies = {}
+    if args.torque or args.gains:
+        require_rl_extra()
+        from .evaluate_command import load_policy
 
-    policies = {
-        name: load_policy(path)
-        for name, path in (("torque", args.torque), ("gains", args.gains))
-        if path
-    }
+        policies = {
+            name: load_policy(path)
+            for name, path in (("torque", args.torque), ("gains", args.gains))
+            if path
+        }
     out = probe_folder("--out", args.out)
     variants = wmr_gym.ScenarioSet(config.TRAIN_SET, "held_out", args.set_seed).draw(args.held_out)
     limit = {"torque_limit": config.PAPER_TORQUE_LIMIT}
@@ -113,6 +122,11 @@ def run(args: argparse.Namespace) -> int:
             "source": f"{doc['algo']} {model}",
             "train_seconds": doc["wall_time_s"],
             **score(policy, doc["controller"], doc["eval_kwargs"], variants),
+        }
+    if schedule is not None:
+        rows["error schedule"] = {
+            "source": f"CMA-ES schedule {args.schedule}",
+            **score(schedule, config.GAINS_CONTROLLER, limit, variants),
         }
     for name, predictor in fixed.items():
         rows[f"{name} gains"] = {
@@ -129,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
             "torque": args.torque,
             "gains": args.gains,
             "tuned_gains": args.tuned_gains,
+            "schedule": args.schedule,
         },
         "rows": rows,
     }

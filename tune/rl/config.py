@@ -9,12 +9,14 @@ Environment (README "RL baseline" gives the reasons):
   a robot counted lost 5 m off the reference (the default 50 m only wastes samples), a
   time-invariant tracking reward with a fine position cost (:mod:`tune.rl.reward`), the env's
   observation extended by the velocity errors, the reference accelerations, e3 and the fine
-  position errors (:mod:`tune.rl.features`, ``OBSERVATION_FEATURES``), normalised by running
+  position errors (:mod:`tune.rl.features`, ``OBSERVATION``), normalised by running
   statistics (SB3's ``VecNormalize``), and the checkpoint of lowest median final position error
   on validation variants of the training split saved (``EVAL_EVERY``, ``VALIDATION_METRIC``);
 * gains mode: backstepping's gains every 0.1 s, the action scheduling them around the gains tuned
-  on the same training split (:class:`tune.rl.policy.GainsMap`), the env's default reward (minus
-  the tuner's cost), so a zero action is the tuned controller.
+  on the same training split (:class:`tune.rl.policy.GainsMap`, half-width ``GAINS_SCALE``), the
+  env's default reward (minus the tuner's cost), so a zero action is the tuned controller; the
+  policy observes the tracking errors and fine position errors, not the velocities
+  (``OBSERVATION``).
 
 Hyperparameters start from rl-baselines3-zoo (``hyperparams/*.yml``) entries of comparable
 continuous-control tasks; ``ZOO_ENTRY`` names each and the README says what was changed and why.
@@ -22,13 +24,16 @@ continuous-control tasks; ``ZOO_ENTRY`` names each and the README says what was 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
+
+from .features import FEATURE_NAMES, FINE_SCALE
 
 PAPER_TORQUE_LIMIT = 0.3  # N m per wheel: the limit the tuned gains are scored at
 TRAIN_SET = "nominal"  # training split of this set; its held-out split scores the policies
 TRAIN_LOST_BOUND = 5.0  # m: max_position_error while training (starts are at most 2 m off)
 GAINS_CONTROLLER = "backstepping"
-GAINS_SCALE = 0.1  # half-width of the scheduled gains around the centre, normalised coordinates
+GAINS_SCALE = 0.3  # half-width of the scheduled gains around the centre, normalised coordinates
 ALGOS = ("ppo", "sac", "td3")
 ENVS = ("torque", "gains")
 
@@ -87,15 +92,20 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
 }
 
 # Gains mode (PPO): the action head starts at zero (tune.rl.train), so that the initial
-# deterministic schedule is exactly the centre's gains, the tuned controller; plain Gaussian
-# exploration of std exp(-3) = 0.05 in action units (0.005 in normalised gain coordinates), less
-# than gSDE at log_std_init -2 gave the first configuration, whose exploration cost more than its
-# schedule gained; and the zoo's learning rate, 3e-5 (a tenth of the torque policies'): the tuned
-# gains are a sharp optimum, which large steps leave.
+# deterministic schedule is exactly the centre's gains, the tuned controller. Exploration is
+# gSDE's, its noise drawn once per 100 decisions (one 10-s episode), so that an episode runs one
+# perturbed schedule throughout, as a tuner's candidate does: per-decision Gaussian noise of the
+# gains barely moves the errors, and PPO drifted on it (results/rl/README.md lists the runs).
+# log_std_init -4.5, since gSDE's std is that of weights on 256 features. gamma 0.999: the cost is
+# an undiscounted integral over the 100 decisions of an episode, which 0.99 would weigh down to
+# a third by its end, where ITAE weighs most. Learning rate 1e-4, constant.
 GAINS_MODE_CHANGES: dict[str, Any] = {
-    "learning_rate": 3e-5,
-    "use_sde": False,
-    "policy_kwargs": {"log_std_init": -3.0},
+    "learning_rate": 1e-4,
+    "use_sde": True,
+    "sde_sample_freq": 100,
+    "gamma": 0.999,
+    "gae_lambda": 0.95,
+    "policy_kwargs": {"log_std_init": -4.5},
 }
 
 # Checkpoint selection: every EVAL_EVERY steps of training (and before the first), the
@@ -105,15 +115,33 @@ GAINS_MODE_CHANGES: dict[str, Any] = {
 # there is the one saved. 0 turns it off (the last checkpoint is saved).
 VALIDATION_SET_SEED = 1
 VALIDATION_VARIANTS = 32
-EVAL_EVERY = {"gains": 10_000, "torque": 100_000}
+EVAL_EVERY = {"gains": 50_000, "torque": 100_000}
 # The median the checkpoints are ranked by: the gains policy's target is ITAE, the torque
 # policy's the final position error.
 VALIDATION_METRIC = {"gains": "itae_position", "torque": "final_position_error"}
 
-# Observation features appended to the env's observation (tune.rl.features): the torque policy
-# is given the velocity errors, the reference accelerations, e3 and the fine position errors;
-# the gains policy's observation already holds the kinematic law's velocity errors z1, z2.
-OBSERVATION_FEATURES = {"torque": True, "gains": False}
+
+@dataclass(frozen=True)
+class Observed:
+    """What a policy observes (tune.rl.features.ReferenceRates): the env's observation without
+    the entries ``drop``, followed by the ``features`` whose fine errors saturate at
+    ``fine_scale`` [m]."""
+
+    features: tuple[str, ...]
+    fine_scale: float
+    drop: tuple[str, ...] = ()
+
+
+# The torque policy is given the velocity errors, the reference accelerations, e3 and the fine
+# position errors at 5 cm. The gains policy (whose env observation already holds the kinematic
+# law's velocity errors z1, z2) is given the fine position errors at 5 mm, where a first fit of
+# the error schedule (tune.rl.schedule) switched (README "RL baseline"), and not the robot's and the
+# reference's velocities: a schedule of the tracking errors alone cannot key on the reference
+# shapes of the training split, which the held-out circles and figure-eights are not.
+OBSERVATION: dict[str, Observed | None] = {
+    "torque": Observed(FEATURE_NAMES, FINE_SCALE),
+    "gains": Observed(("e1_fine", "e2_fine"), 0.005, ("v", "omega", "v_r", "omega_r")),
+}
 
 N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
 

@@ -1,7 +1,8 @@
-"""Observation features of torque policies: what the paper's kinematic law uses besides the env's
+"""Observation features of the policies: what the paper's kinematic law uses besides the env's
 observation, computed outside the compiled env from the stream of observations, by one
 implementation that training (:class:`tune.rl.train.ExtendedObservations`, a VecEnv wrapper)
-and evaluation (:class:`tune.rl.policy.SB3Policy`) both call.
+and evaluation (:class:`tune.rl.policy.SB3Policy`) both call; and which entries of the env's
+observation the policy is not given (``drop``).
 
 The env's torque-mode observation is (e1, e2, sin e3, cos e3, v, omega, v_r, omega_r)
 (:data:`wmr_gym.envs.observation.TRACKING_NAMES`). :data:`FEATURE_NAMES` are appended to it:
@@ -18,7 +19,8 @@ The env's torque-mode observation is (e1, e2, sin e3, cos e3, v, omega, v_r, ome
     e2_fine      tanh(e2 / FINE_SCALE), in (-1, 1)                   1
     ===========  ==================================================  =======
 
-T is the decision period. The fine position errors resolve the last centimetres: the running
+T is the decision period; FINE_SCALE is the torque policy's fine scale, the gains policy's is
+5 mm (:data:`tune.rl.config.OBSERVATION`). The fine position errors resolve the last centimetres: the running
 normalisation scales e1 and e2 by their spread over whole episodes (about 0.3 m, the starts are
 up to 2 m off), where 2 cm is a fifteenth of a unit; tanh(e / 5 cm) spends its range there. The
 reference accelerations are backward differences of the
@@ -35,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from wmr_gym.envs.observation import OBS, TRACKING_NAMES
+from wmr_gym.envs.observation import GAINS_NAMES, OBS, TRACKING_NAMES
 
 FEATURE_NAMES = ("v_error", "omega_error", "v_r_dot", "omega_r_dot", "e3", "e1_fine", "e2_fine")
 FINE_SCALE = 0.05  # m: the position error where the fine features saturate
@@ -76,6 +78,8 @@ class ReferenceRates:
     :param period: decision period T [s].
     :param names: the features appended, a subsequence of :data:`FEATURE_NAMES`.
     :param fine_scale: the fine errors' scale [m].
+    :param drop: entries of the env's observation (names of
+        :data:`wmr_gym.envs.observation.GAINS_NAMES`) left out of the result.
     """
 
     def __init__(
@@ -84,13 +88,19 @@ class ReferenceRates:
         period: float,
         names: tuple[str, ...] = FEATURE_NAMES,
         fine_scale: float = FINE_SCALE,
+        drop: tuple[str, ...] = (),
     ):
         unknown = [name for name in names if name not in FEATURE_NAMES]
         if unknown or list(names) != sorted(names, key=FEATURE_NAMES.index):
             raise ValueError(f"features must be a subsequence of {FEATURE_NAMES}, got {names}")
+        if any(name not in GAINS_NAMES for name in drop):
+            raise ValueError(f"dropped entries must be among {GAINS_NAMES}, got {drop}")
+        if not fine_scale > 0:
+            raise ValueError(f"fine_scale must be positive [m], got {fine_scale!r}")
         self.period = float(period)
         self.names = tuple(names)
         self.fine_scale = float(fine_scale)
+        self.drop = tuple(drop)
         self._columns = [FEATURE_NAMES.index(name) for name in names]
         self.previous = np.zeros((n, len(TRACKING_NAMES)))
 
@@ -113,11 +123,15 @@ class ReferenceRates:
         observation, whose successor is the next episode's first)."""
         return self.extend(obs, self.previous[members])
 
+    def kept(self, n_obs: int) -> list[int]:
+        """The columns of an ``n_obs``-wide env observation that the result keeps."""
+        return [j for j in range(n_obs) if GAINS_NAMES[j] not in self.drop]
+
     def extend(self, obs: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
         features = feature_rows(obs, previous, self.period, self.fine_scale)[:, self._columns]
-        return np.concatenate([np.asarray(obs, dtype=np.float64), features], axis=1).astype(
-            np.float32
-        )
+        kept = obs if not self.drop else obs[:, self.kept(obs.shape[1])]
+        return np.concatenate([kept, features], axis=1).astype(np.float32)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -125,6 +139,7 @@ class ReferenceRates:
             "names": list(self.names),
             "period": self.period,
             "fine_scale": self.fine_scale,
+            "drop": list(self.drop),
         }
 
 
@@ -139,4 +154,5 @@ def features_from_dict(doc: dict[str, Any] | None, n: int = 1) -> ReferenceRates
         float(doc["period"]),
         tuple(doc["names"]),
         float(doc.get("fine_scale", FINE_SCALE)),
+        tuple(doc.get("drop", ())),
     )

@@ -1,8 +1,8 @@
 """Training a learned baseline on the compiled batch (imports stable-baselines3 and torch).
 
 The stack: :class:`wmr_gym.sb3.WMRVecEnv` over the fair configuration (:mod:`tune.rl.config`),
-then, in torque mode, :class:`~tune.rl.reward.TrackingReward` and :class:`ExtendedObservations`
-(the features of :mod:`tune.rl.features`), :class:`MappedActions` (the action map), SB3's
+then, in torque mode, :class:`~tune.rl.reward.TrackingReward`, and :class:`ExtendedObservations`
+(the observation of :mod:`tune.rl.features`), :class:`MappedActions` (the action map), SB3's
 ``VecMonitor`` (episode returns) and ``VecNormalize`` (observations and rewards, the zoo's
 ``normalize: true``). :class:`TrainLog` records every ended episode's return and the
 kernel's metrics and drives the progress bar.
@@ -74,18 +74,18 @@ class MappedActions(VecEnvWrapper):
 
 
 class ExtendedObservations(VecEnvWrapper):
-    """A torque-mode :class:`wmr_gym.sb3.WMRVecEnv` (or a wrapper of it) whose observations carry
-    :data:`~tune.rl.features.FEATURE_NAMES` (:class:`~tune.rl.features.ReferenceRates`, which the
-    evaluation's :class:`~tune.rl.policy.SB3Policy` applies too), terminal observations
-    included.
+    """A :class:`wmr_gym.sb3.WMRVecEnv` (or a wrapper of it) whose observations are those of
+    ``features`` (:class:`~tune.rl.features.ReferenceRates`, which the evaluation's
+    :class:`~tune.rl.policy.SB3Policy` applies too): the env's, without the dropped entries,
+    with the features appended, terminal observations included.
 
     :param venv: the vector env.
-    :param period: its decision period [s].
+    :param features: the features, for ``venv.num_envs`` members.
     """
 
-    def __init__(self, venv, period: float):
-        self.features = ReferenceRates(venv.num_envs, period)
-        space = extended_space(venv.observation_space, self.features.names)
+    def __init__(self, venv, features: ReferenceRates):
+        self.features = features
+        space = extended_space(venv.observation_space, features)
         super().__init__(venv, observation_space=space)
 
     def reset(self):
@@ -105,13 +105,16 @@ class ExtendedObservations(VecEnvWrapper):
         return self.features(obs, np.asarray(dones, dtype=bool)), rewards, dones, infos
 
 
-def extended_space(space: spaces.Box, names: tuple[str, ...]) -> spaces.Box:
-    """The observation space with the features appended (e3 in [-pi, pi], the fine errors in
-    [-1, 1], the others unbounded)."""
+def extended_space(space: spaces.Box, features: ReferenceRates) -> spaces.Box:
+    """The env's observation space without the dropped entries and with the features appended
+    (e3 in [-pi, pi], the fine errors in [-1, 1], the others unbounded)."""
+    kept = features.kept(space.shape[0])
     bound = {"e3": np.pi, "e1_fine": 1.0, "e2_fine": 1.0}
-    high = np.array([bound.get(name, np.inf) for name in names], dtype=np.float32)
+    high = np.array([bound.get(name, np.inf) for name in features.names], dtype=np.float32)
     return spaces.Box(
-        np.concatenate([space.low, -high]), np.concatenate([space.high, high]), dtype=np.float32
+        np.concatenate([space.low[kept], -high]),
+        np.concatenate([space.high[kept], high]),
+        dtype=np.float32,
     )
 
 
@@ -295,19 +298,6 @@ def train(
     kwargs = config.env_kwargs(env, controller=controller, scenario_set=scenario_set)
     venv = WMRVecEnv(n_envs, **kwargs)
     venv.seed(seed)
-    gamma = config.HYPERPARAMETERS[algo].get("gamma", 0.99)
-    features: dict[str, Any] | None = None
-    if env == "torque":
-        action_map = CubicTorques()
-        wrapped = TrackingReward(venv, config.TRAIN_LOST_BOUND, gamma)
-        if config.OBSERVATION_FEATURES[env]:
-            wrapped = ExtendedObservations(wrapped, venv.get_attr("config", indices=0)[0].period)
-            features = wrapped.features.to_dict()
-        wrapped = MappedActions(wrapped, action_map)
-    else:
-        action_map = GainsMap(type(centre).normalize(centre.to_array()), config.GAINS_SCALE)
-        wrapped = MappedActions(venv, action_map)
-    normalized = VecNormalize(VecMonitor(wrapped), norm_obs=True, norm_reward=True, gamma=gamma)
     changes = dict(overrides or {})
     zero_head = env == "gains" and algo == "ppo"  # SAC and TD3 initialise their own way
     if zero_head:
@@ -318,6 +308,24 @@ def train(
             **gains_changes["policy_kwargs"],
             **changes.get("policy_kwargs", {}),
         }
+    gamma = {**config.HYPERPARAMETERS[algo], **changes}.get("gamma", 0.99)
+    if env == "torque":
+        action_map = CubicTorques()
+        wrapped = TrackingReward(venv, config.TRAIN_LOST_BOUND, gamma)
+    else:
+        action_map = GainsMap(type(centre).normalize(centre.to_array()), config.GAINS_SCALE)
+        wrapped = venv
+    features: dict[str, Any] | None = None
+    observed = config.OBSERVATION[env]
+    if observed is not None:
+        period = venv.get_attr("config", indices=0)[0].period
+        rates = ReferenceRates(
+            n_envs, period, observed.features, observed.fine_scale, observed.drop
+        )
+        wrapped = ExtendedObservations(wrapped, rates)
+        features = rates.to_dict()
+    wrapped = MappedActions(wrapped, action_map)
+    normalized = VecNormalize(VecMonitor(wrapped), norm_obs=True, norm_reward=True, gamma=gamma)
     model = make_model(algo, normalized, seed, changes)
     if zero_head:
         zero_action_head(model)
