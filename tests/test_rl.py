@@ -256,8 +256,7 @@ def test_the_gains_policy_observes_the_tracking_errors_and_fine_errors_without_v
     from wmr_gym.envs.observation import GAINS_NAMES
     from wmr_gym.sb3 import WMRVecEnv
 
-    observed = config.OBSERVATION["gains"]
-    rates = ReferenceRates(1, 0.1, observed.features, observed.fine_scale, observed.drop)
+    rates = config.OBSERVATION["gains"].rates(1, 0.1)
     rates = features_from_dict(json.loads(json.dumps(rates.to_dict())))
     scenario = wmr_gym.ScenarioSet("nominal", "train", 0).variant(1)
     seen = []

@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .features import FEATURE_NAMES, FINE_SCALE
+from .features import FEATURE_NAMES, FINE_SCALE, ReferenceRates
 
 PAPER_TORQUE_LIMIT = 0.3  # N m per wheel: the limit the tuned gains are scored at
 TRAIN_SET = "nominal"  # training split of this set; its held-out split scores the policies
@@ -130,6 +130,10 @@ class Observed:
     features: tuple[str, ...]
     fine_scale: float
     drop: tuple[str, ...] = ()
+
+    def rates(self, n: int, period: float) -> ReferenceRates:
+        """The features of ``n`` members deciding every ``period`` seconds."""
+        return ReferenceRates(n, period, self.features, self.fine_scale, self.drop)
 
 
 # The torque policy is given the velocity errors, the reference accelerations, e3 and the fine

@@ -20,10 +20,10 @@ The env's torque-mode observation is (e1, e2, sin e3, cos e3, v, omega, v_r, ome
     ===========  ==================================================  =======
 
 T is the decision period; FINE_SCALE is the torque policy's fine scale, the gains policy's is
-5 mm (:data:`tune.rl.config.OBSERVATION`). The fine position errors resolve the last centimetres: the running
-normalisation scales e1 and e2 by their spread over whole episodes (about 0.3 m, the starts are
-up to 2 m off), where 2 cm is a fifteenth of a unit; tanh(e / 5 cm) spends its range there. The
-reference accelerations are backward differences of the
+5 mm (:data:`tune.rl.config.OBSERVATION`). The fine position errors resolve the last
+centimetres: the running normalisation scales e1 and e2 by their spread over whole episodes
+(about 0.3 m, the starts are up to 2 m off), where 2 cm is a fifteenth of a unit;
+tanh(e / 5 cm) spends its range there. The reference accelerations are backward differences of the
 observation's own v_r and omega_r over one decision (0 on an episode's first decision, which has
 no predecessor), so they need neither the scenario nor the time, and the single env and the
 batch give the same numbers for the same observations: the difference from the exact derivative

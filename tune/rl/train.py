@@ -318,10 +318,7 @@ def train(
     features: dict[str, Any] | None = None
     observed = config.OBSERVATION[env]
     if observed is not None:
-        period = venv.get_attr("config", indices=0)[0].period
-        rates = ReferenceRates(
-            n_envs, period, observed.features, observed.fine_scale, observed.drop
-        )
+        rates = observed.rates(n_envs, venv.get_attr("config", indices=0)[0].period)
         wrapped = ExtendedObservations(wrapped, rates)
         features = rates.to_dict()
     wrapped = MappedActions(wrapped, action_map)
