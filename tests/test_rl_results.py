@@ -21,11 +21,18 @@ DOC = json.loads((RESULTS / "metrics.json").read_text())
 CHECKED_VARIANTS = 3  # of the held-out variants, per model (all named scenarios are checked)
 
 
-@pytest.mark.parametrize("mode", ["torque", "gains"])
-def test_committed_model_reproduces_its_listed_metrics(mode):
+@pytest.mark.parametrize(
+    ("name", "key", "mode"),
+    [
+        ("torque policy", "torque", "torque"),
+        ("gains policy", "gains", "gains"),
+        ("warm-started gains policy", "gains_warm", "gains"),
+    ],
+)
+def test_committed_model_reproduces_its_listed_metrics(name, key, mode):
     settings = DOC["settings"]
-    row = DOC["rows"][f"{mode} policy"]
-    policy, doc = policy_from_files(ROOT / settings[mode])
+    row = DOC["rows"][name]
+    policy, doc = policy_from_files(ROOT / settings[key])
     assert doc["env"] == mode and doc["eval_kwargs"]["torque_limit"] == settings["torque_limit"]
     for scenario, listed in row["scenarios"].items():
         metrics = run_policy(policy, scenario, doc["controller"], **doc["eval_kwargs"]).metrics

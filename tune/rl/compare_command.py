@@ -43,6 +43,11 @@ def add_parser(sub) -> None:
     p.add_argument("--torque", metavar="MODEL.zip", help="a torque-mode policy")
     p.add_argument("--gains", metavar="MODEL.zip", help="a gains-mode policy")
     p.add_argument(
+        "--gains-warm",
+        metavar="MODEL.zip",
+        help="a gains-mode policy warm-started from an error schedule (rl train --warm-start)",
+    )
+    p.add_argument(
         "--tuned-gains",
         required=True,
         metavar="FILE.json",
@@ -90,8 +95,20 @@ def score(predictor, controller: str, eval_kwargs: dict, variants: list) -> dict
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.torque is None and args.gains is None and args.schedule is None:
-        raise CliError("give --torque MODEL.zip, --gains MODEL.zip, --schedule FILE or several")
+    models = {
+        name: path
+        for name, path in (
+            ("torque policy", args.torque),
+            ("gains policy", args.gains),
+            ("warm-started gains policy", args.gains_warm),
+        )
+        if path
+    }
+    if not models and args.schedule is None:
+        raise CliError(
+            "give --torque MODEL.zip, --gains MODEL.zip, --gains-warm MODEL.zip, --schedule FILE "
+            "or several"
+        )
     tuned = resolve_gains_arg(args.tuned_gains, config.GAINS_CONTROLLER)
     paper = wmr_gym.BacksteppingGains.paper()
     fixed = {}
@@ -102,24 +119,19 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"{name} gains: {exc}") from None
     schedule = None if args.schedule is None else load_schedule(args.schedule)
     policies = {}
-    if args.torque or args.gains:
+    if models:
         require_rl_extra()
         from .evaluate_command import load_policy
 
-        policies = {
-            name: load_policy(path)
-            for name, path in (("torque", args.torque), ("gains", args.gains))
-            if path
-        }
+        policies = {name: load_policy(path) for name, path in models.items()}
     out = probe_folder("--out", args.out)
     variants = wmr_gym.ScenarioSet(config.TRAIN_SET, "held_out", args.set_seed).draw(args.held_out)
     limit = {"torque_limit": config.PAPER_TORQUE_LIMIT}
     rows: dict[str, Any] = {}
     start = time.perf_counter()
     for name, (policy, doc) in policies.items():
-        model = {"torque": args.torque, "gains": args.gains}[name]
-        rows[f"{name} policy"] = {
-            "source": f"{doc['algo']} {model}",
+        rows[name] = {
+            "source": f"{doc['algo']} {models[name]}",
             "train_seconds": doc["wall_time_s"],
             **score(policy, doc["controller"], doc["eval_kwargs"], variants),
         }
@@ -142,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
             "named_scenarios": list(NAMED_SCENARIOS),
             "torque": args.torque,
             "gains": args.gains,
+            "gains_warm": args.gains_warm,
             "tuned_gains": args.tuned_gains,
             "schedule": args.schedule,
         },

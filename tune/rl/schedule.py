@@ -63,15 +63,17 @@ class ErrorSchedule:
     ) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float64)
         rows = np.atleast_2d(obs)
-        s = np.tanh(np.hypot(rows[:, OBS.e1], rows[:, OBS.e2]) / self.band)[:, None]
-        action = np.clip(self.centre + s * self.far + (1 - s) * self.near, -1.0, 1.0)
+        action = self.action_at(np.hypot(rows[:, OBS.e1], rows[:, OBS.e2]))
         return (action[0] if obs.ndim == 1 else action), state
+
+    def action_at(self, position_error: np.ndarray) -> np.ndarray:
+        """The (B, k) gains-mode actions at the (B,) position errors [m]."""
+        s = np.tanh(np.asarray(position_error, dtype=np.float64) / self.band)[:, None]
+        return np.clip(self.centre + s * self.far + (1 - s) * self.near, -1.0, 1.0)
 
     def gains_at(self, position_error: float) -> dict[str, float]:
         """The gains in force at a position error [m], by name."""
-        obs = np.zeros(len(OBS))
-        obs[OBS.e1] = position_error
-        action, _ = self.predict(obs)
+        action = self.action_at(np.array([position_error]))[0]
         gains_type = gains_class(self.controller)
         values = gains_type.denormalize(action)
         return dict(zip(gains_type.names(), values.tolist(), strict=True))
@@ -107,6 +109,26 @@ class ErrorSchedule:
                 f"{schedule.centre.size}"
             )
         return schedule
+
+
+def check_fits(schedule: ErrorSchedule, controller: str, centre: np.ndarray, scale: float) -> None:
+    """ValueError unless ``schedule`` schedules ``controller`` around ``centre`` (normalised
+    coordinates) within the half-width ``scale``: every action of it is then one that a gains
+    policy of that centre and half-width (:class:`tune.rl.policy.GainsMap`) can give."""
+    if schedule.controller != controller:
+        raise ValueError(
+            f"the schedule is of {schedule.controller!r}, the policy schedules {controller!r}"
+        )
+    if not np.allclose(schedule.centre, centre, rtol=0.0, atol=1e-9):
+        raise ValueError(
+            "the schedule's centre is not the policy's (fit the schedule around the same gains)"
+        )
+    reach = max(np.max(np.abs(schedule.far)), np.max(np.abs(schedule.near)))
+    if reach > scale * (1 + 1e-9):
+        raise ValueError(
+            f"the schedule reaches {reach:.3g} from its centre, beyond the policy's half-width "
+            f"{scale}"
+        )
 
 
 def schedule_of(x: np.ndarray, centre: Gains) -> ErrorSchedule:

@@ -7,7 +7,8 @@ normalisation statistics, the observation features and the action map, :mod:`tun
 the kernel's final position error [m], ITAE of position [m s^2], diverged), ``train.png`` and,
 when checkpoints were chosen on the validation variants (``--eval-every``), ``validation.csv``
 (one row per evaluation: timesteps, median ITAE of position, median final position error,
-diverged runs, whether it was the best so far, wall seconds since training started). Bad input,
+diverged runs, whether it was the best so far, wall seconds since PPO's training started;
+``policy.json``'s wall time also counts a ``--warm-start``'s cloning, timed apart there). Bad input,
 and an ``--out`` that cannot be written, exit with status 2 before any training; the folder is
 locked while training.
 """
@@ -108,6 +109,13 @@ def add_parser(sub) -> None:
         help=f"validation variants (default {config.VALIDATION_VARIANTS}; training split, set "
         f"seed {config.VALIDATION_SET_SEED})",
     )
+    p.add_argument(
+        "--warm-start",
+        default=None,
+        metavar="schedule.json",
+        help="--algo ppo --env gains: first clone this error schedule (python -m tune rl "
+        "schedule, around the same --centre-gains) into the policy",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -130,6 +138,9 @@ def run(args: argparse.Namespace) -> int:
             FixedGains(centre)  # the centre must be a gains-mode action
         except ValueError as exc:
             raise CliError(f"--centre-gains: {exc}") from None
+    schedule = None
+    if args.warm_start is not None:
+        schedule = warm_start_schedule(args.warm_start, args.algo, args.env, controller, centre)
     require_rl_extra()
     out = probe_folder("--out", args.out)
     with folder_lock(out):
@@ -147,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             eval_every=args.eval_every,
             validation_variants=args.validation_variants,
+            warm_start=schedule,
         )
         with _deferred_interrupt():
             write_outputs(out, result)
@@ -169,6 +181,23 @@ def run(args: argparse.Namespace) -> int:
         )
     print(f"wrote {', '.join(written)} to {out}")
     return 0
+
+
+def warm_start_schedule(path: str, algo: str, env: str, controller: str, centre):
+    """The error schedule of ``--warm-start``, checked against the policy it starts."""
+    from .schedule import check_fits
+    from .schedule_command import load_schedule
+
+    if (algo, env) != ("ppo", "gains"):
+        raise CliError(f"--warm-start is for --algo ppo --env gains, not --algo {algo} --env {env}")
+    schedule = load_schedule(path)
+    try:
+        check_fits(
+            schedule, controller, type(centre).normalize(centre.to_array()), config.GAINS_SCALE
+        )
+    except ValueError as exc:
+        raise CliError(f"--warm-start {path}: {exc}") from None
+    return schedule
 
 
 def write_outputs(out: Path, result) -> None:
