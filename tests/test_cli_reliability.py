@@ -552,3 +552,25 @@ def test_a_generation_beyond_the_run_cap_is_refused_before_any_work(tmp_path, ca
         capsys, "--popsize 10000 x 101 scenarios is 1010000 runs per generation; at most 1000000"
     )
     assert not (tmp_path / "x").exists()
+
+
+def test_an_interrupt_inside_code_whose_exceptions_python_drops_is_deferred(monkeypatch):
+    """A KeyboardInterrupt raised in the import system's module-lock callback or in a finaliser
+    would be printed as 'Exception ignored' and lost: the handler defers it by 50 ms instead."""
+    from tune import cli
+
+    timers = []
+    monkeypatch.setattr(signal, "setitimer", lambda which, seconds: timers.append(seconds))
+    monkeypatch.setattr(signal, "signal", lambda *args: None)
+    namespace: dict = {}
+    importlib_callback = "def cb(f):\n    return f()\n"
+    exec(compile(importlib_callback, "<frozen importlib._bootstrap>", "exec"), namespace)
+    exec("def __del__(f):\n    return f()\n", namespace)  # a finaliser's frame, by its name
+    for wrapper in (namespace["cb"], namespace["__del__"]):
+        try:
+            wrapper(lambda: cli.raise_interrupt(signal.SIGINT, sys._getframe()))
+        except KeyboardInterrupt:
+            pytest.fail(f"raised inside {wrapper.__name__}, where Python would drop it")
+    assert timers == [0.05, 0.05]
+    with pytest.raises(KeyboardInterrupt):  # anywhere else it is raised at once
+        cli.raise_interrupt(signal.SIGINT, sys._getframe())

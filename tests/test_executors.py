@@ -196,3 +196,13 @@ def test_ctrl_c_at_the_terminal_stops_the_sweep_with_130_one_line_and_no_process
         time.sleep(0.2)
     else:
         pytest.fail("processes of the cluster outlived the command")
+
+
+def test_a_dask_batch_abandoned_after_its_executor_closed_finishes_quietly(dask_executor):
+    """After an interrupt the batch's generator can be finalised once its executor is closed
+    (its client's loop stopped): that must not raise (it would be printed as a traceback)."""
+    executor = executors.DaskExecutor(dask_executor.client.scheduler.address)
+    batch = executor.imap_unordered(abs, [-1, -2, -3])
+    assert next(batch)[1] in (1, 2, 3)
+    executor.close()
+    batch.close()  # runs the generator's cleanup on the closed client

@@ -77,19 +77,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _in_compiler(frame) -> bool:
+def _drops_exceptions(frame) -> bool:
+    """Whether ``frame`` runs inside code whose exceptions Python prints with a traceback and
+    drops: numba's compiler (llvmlite's callbacks), a finaliser, or the weakref callback by which
+    the import system frees a module's lock."""
     while frame is not None:
+        code = frame.f_code
         if frame.f_globals.get("__name__", "").startswith(("numba.", "llvmlite.")):
+            return True
+        if code.co_name == "__del__":
+            return True
+        if code.co_name == "cb" and code.co_filename.startswith("<frozen importlib"):
             return True
         frame = frame.f_back
     return False
 
 
 def raise_interrupt(signum, frame) -> None:
-    """A SIGINT handler: KeyboardInterrupt, deferred while numba compiles (an exception raised in
-    llvmlite's callbacks is printed with a traceback and dropped) and raised 50 ms later, once
-    Python code outside the compiler runs again."""
-    if _in_compiler(frame):
+    """A SIGINT handler: KeyboardInterrupt, deferred while that would be printed and dropped
+    (:func:`_drops_exceptions`: numba compiling, say) and raised 50 ms later, once other Python
+    code runs again."""
+    if _drops_exceptions(frame):
         signal.signal(signal.SIGALRM, raise_interrupt)
         signal.setitimer(signal.ITIMER_REAL, 0.05)
         return

@@ -229,7 +229,10 @@ class DaskExecutor(_Distributed):
             for future in as_completed(futures, loop=self.client.loop):
                 yield index[future.key], future.result()
         finally:
-            self.client.cancel(futures)
+            # after an interrupt the generator may be finalised once close() has stopped the
+            # client's loop, when cancelling raises; the closed cluster took its tasks with it
+            with contextlib.suppress(Exception):
+                self.client.cancel(futures)
 
     def close(self) -> None:
         _quiet_loggers(["distributed", "tornado", "asyncio"])
