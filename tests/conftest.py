@@ -1,5 +1,5 @@
 """Shared fixtures: the paper's parameter set, one independent model of the plant (eq. 9 and the
-kinematics, written out from DESIGN.md section 1, not from ``wmr_gym.dynamics``), the
+kinematics, written out from docs/model.md, not from ``wmr_gym.dynamics``), the
 kernel's open-loop (torque-mode) plant, and every controller the project has (for the bounds)."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from wmr_gym.simulation import build_batch
 
 
 class DesignModel:
-    """DESIGN.md section 1 from the RobotParams fields alone; numpy, so it takes arrays.
+    """docs/model.md's equations from the RobotParams fields alone; numpy, so it takes arrays.
 
     State s = (x, y, theta, v, omega), torques (tau_R, tau_L) held.
     """
@@ -69,7 +69,7 @@ def design(params) -> DesignModel:
     return DesignModel(params)
 
 
-def _open_loop(plant, state0, torques, dt, n_steps, realism=None):
+def open_loop_states(plant, state0, torques, dt, n_steps, realism=None):
     """States (n_steps + 1, 5) of the kernel's plant under wheel torque commands ``torques``:
     (tau_R, tau_L) held throughout, or one row per sample (n_steps, 2); ``realism`` a
     ``wmr_gym.Realism`` or None.
@@ -103,7 +103,7 @@ def _open_loop(plant, state0, torques, dt, n_steps, realism=None):
 @pytest.fixture
 def open_loop():
     """``open_loop(plant, state0, torques, dt, n_steps, realism=None) -> (n_steps + 1, 5)``."""
-    return _open_loop
+    return open_loop_states
 
 
 LATEST = Path(__file__).resolve().parents[1] / "results" / "latest"

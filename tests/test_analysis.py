@@ -1,6 +1,6 @@
 """analysis.pid_loop_poles against the eigenvalues of the closed loop linearised here.
 
-The closed loop is written out from DESIGN.md (eq. 9, the robot-frame error dynamics, the kinematic
+The closed loop is written out from docs/model.md (eq. 9, the robot-frame error dynamics, the kinematic
 law and a continuous PID on each velocity error) in error coordinates, where a straight reference
 makes it autonomous; its Jacobian at the tracking equilibrium is taken by central differences of the
 nonlinear equations and its eigenvalues by numpy. No transfer function is used.

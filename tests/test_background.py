@@ -31,13 +31,13 @@ def test_kill_ends_a_running_child_at_once_and_twice_is_harmless():
     child.kill()
     assert time.monotonic() - begun < 5.0
     child.kill()
-    assert not child._process.is_alive() and child._process.exitcode != 0
+    assert child.exitcode is not None and child.exitcode != 0
 
 
 def _start_grandchild_then_sleep(pid_file: str, seconds: float) -> None:
     """In a child: start a sleeping child of its own, write that one's pid, and sleep."""
     grandchild = Background(time.sleep, seconds)
-    Path(pid_file).write_text(str(grandchild._process.pid))
+    Path(pid_file).write_text(str(grandchild.pid))
     time.sleep(seconds)
 
 

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune.benchmark import plan, rows, tables
-from tune.cli import main
+from tune.commands import main
+from tune.search.pareto import knee_index
+from tune.studies.benchmark import plan, rows, scoring, tables
+from wmr_gym.controllers import CONTROLLERS
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "results" / "benchmark.csv"
@@ -26,11 +28,13 @@ def read_csv(path: Path) -> tuple[list[str], list[dict]]:
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
+    """The quick benchmark, every row's search at tiny budgets (about a minute: -m slow)."""
     out = tmp_path_factory.mktemp("benchmark")
     assert main(["benchmark", "--quick", "--out", str(out), "--no-progress"]) == 0
     return out
 
 
+@pytest.mark.slow
 def test_the_quick_benchmark_writes_its_table_csv_and_figures(quick):
     header, lines = read_csv(quick / "benchmark.csv")
     assert tuple(header) == tables.CSV_COLUMNS
@@ -39,7 +43,7 @@ def test_the_quick_benchmark_writes_its_table_csv_and_figures(quick):
     keys = list(dict.fromkeys(line["row"] for line in lines))
     for expected in ("backstepping-paper", "pid-paper", "pid-pole-placement"):
         assert expected in keys
-    for controller in plan.CONTROLLERS:
+    for controller in CONTROLLERS:
         for optimizer in plan.OPTIMIZERS:
             assert f"{controller}-{optimizer}" in keys
         assert f"{controller}-nsga2-knee" in keys and f"{controller}-robust" in keys
@@ -67,7 +71,8 @@ def test_the_quick_benchmark_writes_its_table_csv_and_figures(quick):
     assert all((figs / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
 
 
-def test_no_row_is_below_the_bound(quick):
+@pytest.mark.slow
+def test_no_row_of_the_quick_benchmark_is_below_the_bound(quick):
     _, lines = read_csv(quick / "benchmark.csv")
     ratios = [
         (line["row"], line["scenario"], float(line[name]))
@@ -79,10 +84,42 @@ def test_no_row_is_below_the_bound(quick):
     assert not below, below
 
 
+def test_the_paper_rows_and_the_bound_give_the_table_csv_and_ratios(tmp_path):
+    """The default suite's share of the benchmark: the rows that need no search, scored on
+    every column by the benchmark's own path, written as its CSV and table (the quick run
+    above does every row, with -m slow)."""
+    table_rows = rows.paper_rows()
+    scores = {
+        row.key: scoring.score_gains_row(row, (*plan.LIMITED, *plan.UNLIMITED), held_out=2)
+        for row in table_rows
+    }
+    bound, _ = rows.bound_row()
+    if bound is not None:
+        table_rows.append(bound)
+        scores[bound.key] = scoring.score_bound_row(bound)
+        for mine in scores.values():
+            scoring.with_ratios(mine, scores[bound.key])
+    tables.write_benchmark_csv(tmp_path / "benchmark.csv", table_rows, scores)
+    header, lines = read_csv(tmp_path / "benchmark.csv")
+    assert tuple(header) == tables.CSV_COLUMNS
+    assert {line["row"] for line in lines} == {row.key for row in table_rows}
+    for line in lines:
+        for name in header[4:]:
+            if line[name] != "":
+                assert math.isfinite(float(line[name])), (line["row"], name)
+        for name in ("settling_ratio_to_bound", "cost_ratio_to_bound"):
+            if line[name] != "" and line["row"] != "bound":
+                assert float(line[name]) >= 1.0, (line["row"], line["scenario"], name)
+    text = tables.headline(table_rows, scores)
+    assert text.count("\n") == len(table_rows) + 1  # header, rule, one line per row
+    for row in table_rows:
+        assert f"| {row.label} |" in text
+
+
 def test_the_knee_is_the_front_point_farthest_from_the_chord():
     # a convex front in log space with its elbow at (10, 10)
     front = np.array([[1.0, 1000.0], [3.0, 100.0], [10.0, 10.0], [100.0, 3.0], [1000.0, 1.0]])
-    assert rows.knee_index(front) == 2
+    assert knee_index(front) == 2
 
 
 @pytest.mark.skipif(not COMMITTED.exists(), reason="no committed benchmark yet")
@@ -108,7 +145,7 @@ def test_a_torque_policy_replayed_through_the_kernel_is_the_episode_it_was_score
     """The trajectory figures show a torque policy's run as its torques replayed through
     replay_torques: the same run, so the same metrics as the env's episode."""
     pytest.importorskip("stable_baselines3")
-    from tune.benchmark import scoring
+    from tune.studies.benchmark import scoring
 
     found, _ = rows.policy_rows()
     torque = [r for r in found if r.source["mode"] == "torque"]

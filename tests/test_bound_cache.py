@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import bound
+from tune.studies import bounds as bound
 from wmr_gym import kernel
-from wmr_gym.bounds import _target_miss
+from wmr_gym.bounds import target_miss
 
 CACHE = Path(__file__).resolve().parents[1] / "results" / "bounds"
 DOCS = sorted(p for p in CACHE.glob("*Nm.json"))
@@ -72,7 +72,7 @@ def test_replayed_torques_reach_the_bounds_and_stay_within_the_limit(cache):
         tr = _replay(doc, archive[kind])
         assert tr.duration == pytest.approx(doc[kind], rel=1e-9)
         end = tr.data[-1, [getattr(kernel.COLUMN, c) for c in kernel.STATE_NAMES]]
-        miss = _target_miss(sc, end, tr.duration, exact)
+        miss = target_miss(sc, end, tr.duration, exact)
         # the band's problem is tightened by BAND_MARGIN, so its replay lands inside the band
         assert miss <= (1e-6 if exact else 0.0), (kind, miss)
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from tune import bound
-from tune.cli import main
+from tune.commands import main
+from tune.studies import bounds as bound
 
 INSTALL = 'pip install "wmr-gym[bounds]"'
 

@@ -1,6 +1,6 @@
 """Resuming from a checkpoint that cannot be resumed: missing, unreadable, corrupt, truncated,
 altered (checksum), a pickle (never unpickled), foreign (another archive, another version, other
-settings) or wrongly shaped. Each is refused with a CliError whose
+settings) or wrongly shaped. Each is refused with a InputError whose
 one line names the file and the problem; on the command line that is exit status 2 without a
 traceback, and the file and the folder are left as they were."""
 
@@ -17,10 +17,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tune.checkpoint import CHECKPOINT, CHECKPOINT_VERSION, _digest, load_checkpoint
-from tune.cli import build_parser, main
-from tune.errors import CliError
-from tune.tune_command import config_from_args
+from tune.commands import build_parser, main
+from tune.commands.tune import config_from_args
+from tune.errors import InputError
+from tune.search.checkpoint import (
+    CHECKPOINT,
+    CHECKPOINT_VERSION,
+    checkpoint_digest,
+    load_checkpoint,
+)
 
 ARGS = ["tune", "--controller", "backstepping", "--scenario", "paper-origin", "--no-progress"]
 CORRUPT = "is corrupt or truncated, not a readable checkpoint"
@@ -35,7 +40,7 @@ def checkpoint_bytes(tmp_path_factory) -> bytes:
 
 
 def refused(tmp_path, capsys, data: bytes, message: str, *options: str) -> None:
-    """Resuming from ``data`` written as the checkpoint raises CliError with ``message`` (and
+    """Resuming from ``data`` written as the checkpoint raises InputError with ``message`` (and
     fails on the command line with exit status 2 and that one line), changing nothing."""
     out = tmp_path / "run"
     out.mkdir()
@@ -43,9 +48,9 @@ def refused(tmp_path, capsys, data: bytes, message: str, *options: str) -> None:
     path.write_bytes(data)
     args = [*ARGS, "--budget", "20", *options, "--out", str(out), "--resume"]
     config = config_from_args(build_parser().parse_args(args))
-    with pytest.raises(CliError, match=f"^--resume: .*{re.escape(os.fspath(path))}.*"):
+    with pytest.raises(InputError, match=f"^--resume: .*{re.escape(os.fspath(path))}.*"):
         load_checkpoint(out, config)
-    with pytest.raises(CliError, match=re.escape(message)):
+    with pytest.raises(InputError, match=re.escape(message)):
         load_checkpoint(out, config)
     capsys.readouterr()
     assert main(args) == 2
@@ -115,7 +120,7 @@ def with_meta(data: bytes, **changes) -> bytes:
     meta.update(changes)
     meta_bytes = json.dumps(meta).encode()
     arrays.pop("sha256")
-    digest = _digest(meta_bytes, arrays)
+    digest = checkpoint_digest(meta_bytes, arrays)
     arrays["meta"] = np.frombuffer(meta_bytes, np.uint8)
     arrays["sha256"] = np.frombuffer(digest.encode(), np.uint8)
     return archive(arrays)
@@ -134,12 +139,12 @@ def test_a_checkpoint_altered_by_one_byte_fails_its_checksum(tmp_path, capsys, c
         ({"x": np.zeros(3)}, "is not a tune checkpoint (no meta and sha256 entries)"),
         (
             {"meta": np.frombuffer(b"[1, 2]", np.uint8),
-             "sha256": np.frombuffer(_digest(b"[1, 2]", {}).encode(), np.uint8)},
+             "sha256": np.frombuffer(checkpoint_digest(b"[1, 2]", {}).encode(), np.uint8)},
             "is not a tune checkpoint (format None)",
         ),
         (
             {"meta": np.frombuffer(b"\xff", np.uint8),
-             "sha256": np.frombuffer(_digest(b"\xff", {}).encode(), np.uint8)},
+             "sha256": np.frombuffer(checkpoint_digest(b"\xff", {}).encode(), np.uint8)},
             "is not a tune checkpoint (its meta is not JSON)",
         ),
     ],
@@ -173,7 +178,7 @@ def test_a_log_that_does_not_replay_is_refused(tmp_path, capsys, checkpoint_byte
     arrays["told_x"] = arrays["told_x"] * 0.5
     arrays["meta"] = np.frombuffer(meta, np.uint8)
     arrays["sha256"] = np.frombuffer(
-        _digest(meta, {k: v for k, v in arrays.items() if k != "meta"}).encode(), np.uint8
+        checkpoint_digest(meta, {k: v for k, v in arrays.items() if k != "meta"}).encode(), np.uint8
     )
     refused(tmp_path, capsys, archive(arrays), "generation 1 asked again differs from the one told")
 
@@ -198,7 +203,9 @@ def test_a_checkpoint_that_cannot_be_read_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     (out / CHECKPOINT).mkdir(parents=True)  # a folder where the file should be
     args = [*ARGS, "--budget", "20", "--out", str(out), "--resume"]
-    with pytest.raises(CliError, match=r"^--resume: cannot read checkpoint '.*checkpoint\.npz': "):
+    with pytest.raises(
+        InputError, match=r"^--resume: cannot read checkpoint '.*checkpoint\.npz': "
+    ):
         load_checkpoint(out, config_from_args(build_parser().parse_args(args)))
     assert main(args) == 2
     err = capsys.readouterr().err
@@ -231,7 +238,7 @@ ARRAYS = st.sampled_from(
 @given(data=st.data())
 def test_any_checkpoint_resumes_or_is_refused_on_one_line(tmp_path_factory, capsys, data):
     """Bytes flipped or cut, or any field or array replaced with its checksum made right again:
-    loading gives a state or a one-line CliError, never another exception."""
+    loading gives a state or a one-line InputError, never another exception."""
     good = good_checkpoint(tmp_path_factory)
     how = data.draw(st.sampled_from(["bytes", "meta", "array"]))
     if how == "bytes":
@@ -249,7 +256,7 @@ def test_any_checkpoint_resumes_or_is_refused_on_one_line(tmp_path_factory, caps
         arrays.pop("sha256")
         arrays[data.draw(st.sampled_from(sorted(arrays)))] = data.draw(ARRAYS)
         arrays["meta"] = np.frombuffer(meta_bytes, np.uint8)
-        digest = _digest(meta_bytes, {k: v for k, v in arrays.items() if k != "meta"})
+        digest = checkpoint_digest(meta_bytes, {k: v for k, v in arrays.items() if k != "meta"})
         arrays["sha256"] = np.frombuffer(digest.encode(), np.uint8)
         blob = archive(arrays)
     out = tmp_path_factory.mktemp("fuzz")
@@ -258,7 +265,7 @@ def test_any_checkpoint_resumes_or_is_refused_on_one_line(tmp_path_factory, caps
     config = config_from_args(build_parser().parse_args(args))
     try:
         state = load_checkpoint(out, config)
-    except CliError as exc:
+    except InputError as exc:
         assert "\n" not in str(exc) and str(exc).startswith("--resume: ")
     else:
         assert state.generation == 2 and state.evaluations == 20

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune.cli import main
+from tune.commands import main
 
 HEADER = "t,x,y,theta,v,omega,tau_r,tau_l,e1,e2,e3,z1,z2,v_c,omega_c"
 
@@ -166,7 +166,10 @@ def test_perf_rejects_repeats_outside_its_range_with_status_2(capsys, repeats):
     assert main(["perf", "--repeats", repeats]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err == f"error: --repeats must be in 1..1000, got {repeats}\n"
+    assert captured.err == (
+        "error: python -m tune perf: argument --repeats: --repeats must be an integer in "
+        f"[1, 1000], got {repeats}\n"
+    )
 
 
 PERF_KEYS = {"rollout_robot_steps_per_s", "simulate_paper_origin_s", "simulate_steps", "envs"}

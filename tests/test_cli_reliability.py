@@ -18,8 +18,13 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import bench_optimizers, main_job, search, sweep, tune_command
-from tune.cli import main
+from tune import interrupts
+from tune.commands import bench_optimizers, main
+from tune.commands import tune as tune_command
+from tune.search import loop, sweep
+from tune.search.checkpoint import load_checkpoint
+from tune.search.settings import SearchConfig
+from tune.studies import main_job
 
 
 def one_line_error(capsys, fragment: str) -> str:
@@ -141,8 +146,10 @@ def test_empty_output_paths_are_errors(tmp_path, capsys, monkeypatch, args, frag
          "--budget must be <= 100000 evaluations, got 100001"),
         (["bench-optimizers", "--budget", "1000000"],
          "--budget must be <= 100000 evaluations, got 1000000"),
-        (["bench-optimizers", "--seeds", "101"], "--seeds must be in 1..100, got 101"),
-        (["tune", "--controller", "pid", "--seed", "-1"], "--seed must be >= 0, got -1"),
+        (["bench-optimizers", "--seeds", "101"],
+         "--seeds must be an integer in [1, 100], got 101"),
+        (["tune", "--controller", "pid", "--seed", "-1"],
+         "--seed must be an integer in [0, 4294967295], got -1"),
         (["tune", "--controller", "pid", "--torque-limit", "-1e-3"],
          "--torque-limit must be finite and > 0, got '-1e-3'"),
         (["evaluate", "--controller", "pid", "--dt", "-1E+2"],
@@ -161,7 +168,7 @@ def test_work_caps_and_negative_numbers_are_one_line_errors(
 def test_an_interrupted_benchmark_stops_and_writes_no_table(tmp_path, capsys, monkeypatch):
     """A run cut short by SIGINT is not a result at the budget: the whole benchmark stops."""
     calls = []
-    real = search.run_search
+    real = loop.run_search
 
     def interrupted_second_run(config, out, **kw):
         calls.append(config.seed)
@@ -198,11 +205,25 @@ def test_an_os_error_while_writing_is_one_line_exit_2(tmp_path, capsys, monkeypa
     assert err == f"error: {str(tmp_path / 't.csv')!r}: No space left on device\n"
 
 
-def run_interrupted(args, delay, signals=(signal.SIGINT,), cwd=None):
-    """Start ``python -m tune ARGS``, send ``signals`` after ``delay`` s (0.3 s apart)."""
+WMR_TUNE = Path(sys.executable).parent / "wmr-tune"  # the console script of pyproject.toml
+ENTRY_POINTS = {
+    "python -m tune": [sys.executable, "-m", "tune"],
+    "wmr-tune": [str(WMR_TUNE)],
+}
+
+
+def entry_point(name: str) -> list[str]:
+    if name == "wmr-tune" and not WMR_TUNE.exists():
+        pytest.skip("no wmr-tune script beside this interpreter (the package is not installed)")
+    return ENTRY_POINTS[name]
+
+
+def run_interrupted(args, delay, signals=(signal.SIGINT,), cwd=None, entry="python -m tune"):
+    """Start the command line ``ARGS`` through ``entry`` (``python -m tune`` or ``wmr-tune``),
+    send ``signals`` after ``delay`` s (0.3 s apart)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tune", *args],
+        [*entry_point(entry), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -221,18 +242,25 @@ def run_interrupted(args, delay, signals=(signal.SIGINT,), cwd=None):
     return proc.returncode, stdout, stderr
 
 
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS))
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("delay", [0.3, pytest.param(0.8, marks=pytest.mark.slow)])
-def test_a_signal_during_imports_or_compilation_is_exit_130_without_traceback(tmp_path, sig, delay):
+def test_a_signal_during_imports_or_compilation_is_exit_130_without_traceback(
+    tmp_path, sig, delay, entry
+):
+    """The run (200,000 steps with the trajectory kept: seconds after its imports, which alone
+    take longer than the delay) is still importing when the signal comes; one that finished
+    first missed the moment this test is for, and fails it."""
     status, stdout, stderr = run_interrupted(
-        ["evaluate", "--controller", "pid", "--save-trajectory", "t.csv"], delay, (sig,), tmp_path
+        ["evaluate", "--controller", "pid", "--dt", "1e-4", "--save-trajectory", "t.csv"],
+        delay,
+        (sig,),
+        tmp_path,
+        entry,
     )
     assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
-    if status == 0:  # finished before the signal arrived
-        assert (tmp_path / "t.csv").exists()
-    else:
-        assert status == 130 and stderr.strip().splitlines()[-1] == "interrupted", (status, stderr)
-        assert not (tmp_path / "t.csv").exists()
+    assert status == 130 and stderr.strip().splitlines()[-1] == "interrupted", (status, stderr)
+    assert stdout == "" and not (tmp_path / "t.csv").exists()
 
 
 # --- one output folder, one run (class 5) --------------------------------------------------------
@@ -252,10 +280,10 @@ def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, live_pid, mo
     out = tmp_path / "run"
     out.mkdir()
     (out / "tune.lock").write_text(f"{live_pid}\n")
-    monkeypatch.setattr(search, "_run", lambda *a, **k: pytest.fail("work started"))
     assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 2
     one_line_error(capsys, f"--out {str(out)!r} is in use by another run (pid {live_pid})")
     assert (out / "tune.lock").read_text() == f"{live_pid}\n"
+    assert sorted(p.name for p in out.iterdir()) == ["tune.lock"]  # no search ran there
 
 
 def test_a_stale_lock_is_taken_over_and_the_lock_is_removed_at_the_end(tmp_path, capsys):
@@ -265,16 +293,15 @@ def test_a_stale_lock_is_taken_over_and_the_lock_is_removed_at_the_end(tmp_path,
     out.mkdir()
     (out / "tune.lock").write_text(dead.stdout)
     seen = []
-    real = search._generations
 
-    def spy(config, objective, state, folder, **kw):
-        seen.append((Path(folder) / "tune.lock").read_text())
-        return real(config, objective, state, folder, **kw)
+    def spy(state) -> bool:  # after each generation: who holds the lock
+        seen.append((out / "tune.lock").read_text())
+        return False
 
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(search, "_generations", spy)
-        assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 0
-    assert seen == [f"{os.getpid()}\n"]
+    config = SearchConfig("backstepping", scenarios=("paper-origin",), budget=20)
+    result = loop.run_search(config, out, progress=False, should_stop=spy)
+    assert result.status == "complete"
+    assert seen == [f"{os.getpid()}\n"] * config.generations
     assert not (out / "tune.lock").exists()
 
 
@@ -344,11 +371,9 @@ def outputs_complete_or_absent(out: Path, config_args: list[str]) -> list[str]:
             data = path.read_bytes()
             assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
     if "checkpoint.npz" in present:
-        from tune.checkpoint import load_checkpoint
-        from tune.cli import build_parser
-        from tune.tune_command import config_from_args
+        from tune.commands import build_parser
 
-        load_checkpoint(out, config_from_args(build_parser().parse_args(config_args)))
+        load_checkpoint(out, tune_command.config_from_args(build_parser().parse_args(config_args)))
     return present
 
 
@@ -360,23 +385,25 @@ def wait_for(predicate, proc, timeout=60.0):
 
 
 @pytest.mark.parametrize(
-    "moment, signals",
+    "moment, signals, entry",
     [
-        ("imports", (signal.SIGINT,)),
-        pytest.param("search", (signal.SIGTERM,), marks=pytest.mark.slow),
-        pytest.param("search", (signal.SIGINT, signal.SIGINT), marks=pytest.mark.slow),
-        pytest.param("writing", (signal.SIGINT,), marks=pytest.mark.slow),
-        ("writing", (signal.SIGINT, signal.SIGINT)),
+        ("imports", (signal.SIGINT,), "python -m tune"),
+        ("search", (signal.SIGINT,), "wmr-tune"),
+        pytest.param("search", (signal.SIGINT,), "python -m tune", marks=pytest.mark.slow),
+        pytest.param("search", (signal.SIGTERM,), "python -m tune", marks=pytest.mark.slow),
+        pytest.param("search", (signal.SIGINT,) * 2, "python -m tune", marks=pytest.mark.slow),
+        pytest.param("writing", (signal.SIGINT,), "python -m tune", marks=pytest.mark.slow),
+        ("writing", (signal.SIGINT, signal.SIGINT), "python -m tune"),
     ],
 )
 def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent(
-    tmp_path, moment, signals
+    tmp_path, moment, signals, entry
 ):
     out = tmp_path / "run"
     budget = "40" if moment == "writing" else "20000"
     args = [*TUNE, "--budget", budget, "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-m", "tune", *args], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([*entry_point(entry), *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
     try:
         if moment == "imports":
@@ -407,15 +434,19 @@ def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent
         assert "convergence.png" in present
 
 
-def test_the_readme_states_the_limits_the_command_line_enforces():
-    from tune import evaluate, gains_io, perf, settings
+def test_the_reliability_contract_states_the_limits_the_command_line_enforces():
+    from tune.commands import evaluate
+    from tune.files import gains as gains_io
+    from tune.search import settings
+    from tune.studies import optimizers
+    from tune.studies.perf import kernel as perf
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    limits = " ".join(readme.split("**Limits**")[1].split("\n\n")[0].split())
+    contract = (Path(__file__).resolve().parents[1] / "docs" / "reliability.md").read_text()
+    limits = " ".join(contract.split("## Limits")[1].split("\n## ")[0].split())
     for text in (
         f"`--popsize` <= {settings.MAX_POPSIZE:,}",
         f"`--budget` <= {settings.MAX_BUDGET:,} evaluations",
-        f"`--seeds` <= {bench_optimizers.MAX_SEEDS}",
+        f"`--seeds` <= {optimizers.MAX_SEEDS}",
         f"`perf --repeats` <= {perf.MAX_REPEATS:,}",
         f"at most {evaluate.MAX_STEPS:,} steps",
         f"at most {gains_io.MAX_GAINS_FILE_BYTES // 10**6} MB",
@@ -483,13 +514,13 @@ def sigint_while_writing(monkeypatch):
     """SIGINT delivered to this process as a search starts writing its outputs."""
     if threading.current_thread() is not threading.main_thread():
         pytest.skip("signal handlers need the main thread")
-    real = search.write_outputs
+    real = loop.write_outputs
 
     def write_after_sigint(*args, **kwargs):
         signal.raise_signal(signal.SIGINT)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(search, "write_outputs", write_after_sigint)
+    monkeypatch.setattr(loop, "write_outputs", write_after_sigint)
 
 
 def test_sigint_while_outputs_are_written_lets_them_finish_then_exits_130(
@@ -507,11 +538,11 @@ def test_sigint_while_the_main_job_writes_a_search_stops_the_main_job(
     tmp_path, capsys, monkeypatch
 ):
     sigint_while_writing(monkeypatch)
-    monkeypatch.setattr(main_job, "MAIN_BUDGET", 20)
-    monkeypatch.setattr(main_job, "ORIGIN_BUDGET", 10)
-    assert main_job.run_main_job(out=tmp_path, progress=False) == 130
-    assert capsys.readouterr().err == "interrupted\n"
+    with pytest.raises(KeyboardInterrupt):
+        main_job.run_main_job(out=tmp_path, budgets=main_job.Budgets(20, 10), progress=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["backstepping"]
+    searched = ["tune", "--controller", "backstepping", "--budget", "20"]  # the main job's first
+    assert "summary.json" in outputs_complete_or_absent(tmp_path / "backstepping", searched)
     assert not (tmp_path / "table.md").exists()
 
 
@@ -557,7 +588,6 @@ def test_a_generation_beyond_the_run_cap_is_refused_before_any_work(tmp_path, ca
 def test_an_interrupt_inside_code_whose_exceptions_python_drops_is_deferred(monkeypatch):
     """A KeyboardInterrupt raised in the import system's module-lock callback or in a finaliser
     would be printed as 'Exception ignored' and lost: the handler defers it by 50 ms instead."""
-    from tune import cli
 
     timers = []
     monkeypatch.setattr(signal, "setitimer", lambda which, seconds: timers.append(seconds))
@@ -568,9 +598,9 @@ def test_an_interrupt_inside_code_whose_exceptions_python_drops_is_deferred(monk
     exec("def __del__(f):\n    return f()\n", namespace)  # a finaliser's frame, by its name
     for wrapper in (namespace["cb"], namespace["__del__"]):
         try:
-            wrapper(lambda: cli.raise_interrupt(signal.SIGINT, sys._getframe()))
+            wrapper(lambda: interrupts.raise_interrupt(signal.SIGINT, sys._getframe()))
         except KeyboardInterrupt:
             pytest.fail(f"raised inside {wrapper.__name__}, where Python would drop it")
     assert timers == [0.05, 0.05]
     with pytest.raises(KeyboardInterrupt):  # anywhere else it is raised at once
-        cli.raise_interrupt(signal.SIGINT, sys._getframe())
+        interrupts.raise_interrupt(signal.SIGINT, sys._getframe())

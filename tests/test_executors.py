@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import executors, sweep
-from tune.executors import LocalExecutor, chunk_bounds
-from tune.search import run_search
-from tune.sweep_spec import expand
+from tune.search import executors, sweep
+from tune.search.executors import LocalExecutor, chunk_bounds
+from tune.search.loop import run_search
+from tune.search.sweep_spec import expand
 
 SWEEP = {"controller": ["backstepping", "pid"], "optimizer": ["cmaes", "random"], "seed": [0, 1],
          "scenarios": "paper-origin", "budget": 100, "popsize": 10}  # fmt: skip
@@ -147,12 +147,7 @@ def refresh_worker_pids(executor) -> None:
     """The executor's pids after a worker was replaced (for the tests that follow)."""
     if isinstance(executor, executors.DaskExecutor):
         executor.client.wait_for_workers(2, timeout=60)
-        executor.worker_pids = sorted(executor.client.run(executors.warm_up).values())
-    else:
-        import ray
-
-        task = executor._task(executors.warm_up)
-        executor.worker_pids = sorted(set(ray.get([task.remote() for _ in range(4)])))
+    executor.worker_pids = executor.warm_up_workers()
 
 
 # The Ray case failed once in seven runs under a loaded machine (exit status 1 and a line of Ray's

@@ -15,10 +15,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import wmr_gym
-from tune import bench_optimizers, perf, reproduce, tune_command
-from tune.cli import main
-from tune.errors import CliError
-from tune.gains_io import load_gains_file
+from tune.commands import bench_optimizers, main, perf, reproduce
+from tune.commands import tune as tune_command
+from tune.errors import InputError
+from tune.files.gains import load_gains_file
 from wmr_gym.controllers import gains_class
 
 
@@ -169,7 +169,7 @@ def test_any_gains_file_loads_finite_gains_or_is_one_line_cli_error(
     path.write_bytes(data)
     try:
         gains = load_gains_file(path, controller)
-    except CliError as exc:
+    except InputError as exc:
         message = str(exc)
         assert "\n" not in message and repr(str(path)) in message
         assert message.startswith(("gains file ", "cannot read gains file "))

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import math
 
+import conftest
 import numpy as np
 import pytest
-from conftest import _open_loop
 
 from wmr_gym import RobotParams, get_scenario, kernel, rollout, simulate
 from wmr_gym.controllers import BacksteppingGains, PIDGains
@@ -20,9 +20,9 @@ PAPER = RobotParams.paper()
 J = PAPER.mass * PAPER.com_offset**2 + PAPER.inertia  # m a^2 + I
 
 
-def open_loop_states(realism, state0, torques, dt, n_steps):
+def paper_open_loop(realism, state0, torques, dt, n_steps):
     """The shared open-loop plant (``conftest``) of the paper's robot with these options."""
-    return _open_loop(PAPER, state0, torques, dt, n_steps, realism)
+    return conftest.open_loop_states(PAPER, state0, torques, dt, n_steps, realism)
 
 
 def test_default_realism_is_off_and_changes_no_bit():
@@ -40,14 +40,14 @@ def test_constant_disturbance_on_a_robot_at_rest_gives_the_analytic_acceleration
     0 (RK4 is exact on this linear motion); unequal ones start omega_dot = L (dR - dL) / (2 r J)."""
     d, dt, n = 0.01, 1e-3, 500
     realism = Realism(disturbance="constant", disturbance_torque=(d, d))
-    states = open_loop_states(realism, [0.0, 0.0, 0.4, 0.0, 0.0], np.zeros((n, 2)), dt, n)
+    states = paper_open_loop(realism, [0.0, 0.0, 0.4, 0.0, 0.0], np.zeros((n, 2)), dt, n)
     t = np.arange(n + 1) * dt
     np.testing.assert_allclose(
         states[:, 3], 2 * d / (PAPER.mass * PAPER.wheel_radius) * t, rtol=1e-12
     )
     np.testing.assert_array_equal(states[:, 4], 0.0)
     turning = Realism(disturbance="constant", disturbance_torque=(d, -d))
-    states = open_loop_states(turning, [0.0, 0.0, 0.0, 0.0, 0.0], np.zeros((1, 2)), 1e-6, 1)
+    states = paper_open_loop(turning, [0.0, 0.0, 0.0, 0.0, 0.0], np.zeros((1, 2)), 1e-6, 1)
     omega_dot = PAPER.track_width * 2 * d / (2 * PAPER.wheel_radius * J)
     assert states[1, 4] / 1e-6 == pytest.approx(omega_dot, rel=1e-6)
 
@@ -55,7 +55,7 @@ def test_constant_disturbance_on_a_robot_at_rest_gives_the_analytic_acceleration
 def test_a_step_disturbance_starts_at_its_step_time():
     d, dt, n = 0.01, 1e-3, 400
     realism = Realism(disturbance="step", disturbance_torque=(d, d), step_time=0.2)
-    states = open_loop_states(realism, [0.0, 0.0, 0.0, 0.0, 0.0], np.zeros((n, 2)), dt, n)
+    states = paper_open_loop(realism, [0.0, 0.0, 0.0, 0.0, 0.0], np.zeros((n, 2)), dt, n)
     t = np.arange(n + 1) * dt
     expected = 2 * d / (PAPER.mass * PAPER.wheel_radius) * np.maximum(t - 0.2, 0.0)
     np.testing.assert_allclose(states[:, 3], expected, rtol=1e-9, atol=1e-15)
@@ -64,7 +64,7 @@ def test_a_step_disturbance_starts_at_its_step_time():
 def test_viscous_friction_alone_decays_the_speed_exponentially():
     """Straight motion (omega = 0), each wheel at v / r: v_dot = -2 b v / (m r^2)."""
     b, dt, n = 2e-4, 1e-3, 2000
-    states = open_loop_states(Realism(viscous=b), [0, 0, 0, 1.0, 0.0], np.zeros((n, 2)), dt, n)
+    states = paper_open_loop(Realism(viscous=b), [0, 0, 0, 1.0, 0.0], np.zeros((n, 2)), dt, n)
     rate = 2 * b / (PAPER.mass * PAPER.wheel_radius**2)
     t = np.arange(n + 1) * dt
     np.testing.assert_allclose(states[:, 3], np.exp(-rate * t), rtol=1e-9)
@@ -75,7 +75,7 @@ def test_coulomb_friction_is_smoothed_by_tanh():
     """A wheel speed far above omega_s feels almost the full Coulomb torque c: the robot
     decelerates at about 2 c / (m r) at first."""
     c, dt = 1e-3, 1e-4
-    states = open_loop_states(
+    states = paper_open_loop(
         Realism(coulomb=c, smoothing=0.1), [0, 0, 0, 1.0, 0.0], np.zeros((1, 2)), dt, 1
     )
     decel = (states[0, 3] - states[1, 3]) / dt
@@ -88,8 +88,8 @@ def test_the_speed_limit_caps_the_wheel_speed():
     they approach it from below (back-EMF)."""
     limit, dt, n = 50.0, 1e-3, 3000
     torques = np.full((n, 2), 0.05)
-    free = open_loop_states(Realism(), [0, 0, 0, 0, 0], torques, dt, n)
-    capped = open_loop_states(Realism(speed_limit=limit), [0, 0, 0, 0, 0], torques, dt, n)
+    free = paper_open_loop(Realism(), [0, 0, 0, 0, 0], torques, dt, n)
+    capped = paper_open_loop(Realism(speed_limit=limit), [0, 0, 0, 0, 0], torques, dt, n)
     wheel = lambda s: s[:, 3] / PAPER.wheel_radius  # noqa: E731  (omega = 0: both wheels alike)
     assert wheel(free).max() > 2 * limit
     assert wheel(capped).max() < limit and wheel(capped)[-1] > 0.99 * limit
@@ -100,8 +100,8 @@ def test_the_delay_shifts_the_torque_sequence_by_exactly_d_samples():
     rng = np.random.default_rng(0)
     torques = rng.uniform(-0.05, 0.05, size=(n, 2))
     shifted = np.vstack([np.zeros((d, 2)), torques[:-d]])
-    delayed = open_loop_states(Realism(delay=d), [0.1, 0.2, 0.3, 0.5, 0.1], torques, dt, n)
-    direct = open_loop_states(Realism(), [0.1, 0.2, 0.3, 0.5, 0.1], shifted, dt, n)
+    delayed = paper_open_loop(Realism(delay=d), [0.1, 0.2, 0.3, 0.5, 0.1], torques, dt, n)
+    direct = paper_open_loop(Realism(), [0.1, 0.2, 0.3, 0.5, 0.1], shifted, dt, n)
     np.testing.assert_array_equal(delayed, direct)
 
 
@@ -124,7 +124,7 @@ def test_band_limited_disturbance_has_its_variance_and_correlation_time():
     sigma, cutoff, dt, n = 0.02, 2.0, 1e-3, 40000
     rz = Realism(disturbance="noise", disturbance_torque=(sigma, sigma), cutoff=cutoff).to_array()
     last = np.zeros(2)
-    seq = np.array([kernel._disturbance(rz, np.uint64(3), k, dt, last) for k in range(n)])
+    seq = np.array([kernel.disturbance_torques(rz, np.uint64(3), k, dt, last) for k in range(n)])
     alpha = math.exp(-2 * math.pi * cutoff * dt)
     assert seq[:, 0].std() == pytest.approx(sigma, rel=0.15)
     assert np.corrcoef(seq[:-1, 0], seq[1:, 0])[0, 1] == pytest.approx(alpha, abs=2e-3)
@@ -244,7 +244,7 @@ def test_seeded_noise_does_not_depend_on_batch_size_position_threads_or_build():
         ({"mismatch": (0.1, -1.0, 0, 0, 0)}, r"mismatch fractions must be > -1"),
         ({"sensor_noise": (0.1, 0.1)}, r"sensor_noise must be 5 numbers"),
         ({"sensor_noise": (0.1, -0.1, 0, 0, 0)}, r"sensor_noise must be 5 standard deviations"),
-        ({"seed": -1}, r"seed must be an integer in \[0, 2\*\*63\), got -1"),
+        ({"seed": -1}, r"seed must be an integer in \[0, 9223372036854775807\], got -1"),
         ({"disturbance": "noise", "disturbance_torque": (-0.1, 0.1)}, r"standard deviation"),
     ],
 )

@@ -13,8 +13,8 @@ import wmr_gym
 
 pytest.importorskip("stable_baselines3")
 
-from tune import cli  # noqa: E402
-from tune.rl import config, train_command  # noqa: E402
+from tune import commands as cli  # noqa: E402
+from tune.rl import config, outputs  # noqa: E402
 from tune.rl.policy import policy_from_files  # noqa: E402
 from wmr_gym.policies import run_policy  # noqa: E402
 
@@ -38,8 +38,8 @@ def test_each_algorithm_trains_on_the_batch_vec_env_and_is_scored(algo, env, tmp
     argv = ["rl", "train", "--algo", algo, "--env", env, "--timesteps", "2000", "--seed", "1"]
     argv += ["--n-envs", "4", "--validation-variants", "2", "--out", str(out), "--no-progress"]
     assert cli.main(argv) == 0
-    chosen = (train_command.VALIDATION_FILE,) if config.EVAL_EVERY[env] else ()
-    assert sorted(p.name for p in out.iterdir()) == sorted((*train_command.OUTPUTS, *chosen))
+    chosen = (outputs.VALIDATION_FILE,) if config.EVAL_EVERY[env] else ()
+    assert sorted(p.name for p in out.iterdir()) == sorted((*outputs.OUTPUTS, *chosen))
 
     with open(out / "train.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -75,7 +75,7 @@ def test_rl_evaluate_prints_run_policys_metrics(tmp_path, capsys):
         progress=False,
         overrides=SHORT["ppo"],
     )
-    train_command.write_outputs(tmp_path, result)
+    outputs.write_outputs(tmp_path, result)
     capsys.readouterr()
     argv = ["rl", "evaluate", str(tmp_path / "model.zip"), "--scenario", "figure-eight"]
     assert cli.main([*argv, "--json", "--save-trajectory", str(tmp_path / "t.csv")]) == 0
@@ -121,8 +121,8 @@ def test_gains_policy_starts_as_the_centre_gains_and_the_best_validation_checkpo
     assert selection["best_timesteps"] == best[0] and [r[4] for r in rows][0] == 1
     assert selection["best_median_itae_position"] == best[1]
     assert selection["initial_median_itae_position"] == rows[0][1]
-    train_command.write_outputs(tmp_path, result)
-    assert (tmp_path / train_command.VALIDATION_FILE).exists()
+    outputs.write_outputs(tmp_path, result)
+    assert (tmp_path / outputs.VALIDATION_FILE).exists()
     policy, _ = policy_from_files(tmp_path / "model.zip")  # the saved model is the best one
     again = [run_policy(policy, v, "backstepping", torque_limit=0.3) for v in variants]
     assert float(np.median([r.metrics["itae_position"] for r in again])) == best[1]
@@ -134,8 +134,8 @@ def test_gains_policy_starts_as_the_centre_gains_and_the_best_validation_checkpo
         (["--env", "gains", "--centre-gains", "nope.json"], "nope.json"),
         (["--env", "torque", "--centre-gains", "paper"], "--centre-gains is for --env gains"),
         (["--env", "gains", "--controller", "pid"], "kd1, kd2 are not positive"),
-        (["--env", "torque", "--seed", "-1"], "--seed must be in"),
-        (["--env", "torque", "--n-envs", "0"], "--n-envs must be in"),
+        (["--env", "torque", "--seed", "-1"], "--seed must be an integer in"),
+        (["--env", "torque", "--n-envs", "0"], "--n-envs must be an integer in"),
         (["--env", "torque", "--timesteps", "1e3"], "--timesteps must be an integer"),
     ],
 )
@@ -168,12 +168,12 @@ def test_rl_commands_without_the_extra_say_how_to_install_it(monkeypatch, tmp_pa
 
 
 def test_rl_train_interrupted_exits_130_and_leaves_no_output(monkeypatch, tmp_path, capsys):
-    from tune.rl import train as train_module
+    from tune.rl.callbacks import TrainLog
 
     def interrupt(self):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(train_module.TrainLog, "_on_step", interrupt)
+    monkeypatch.setattr(TrainLog, "_on_step", interrupt)
     out = tmp_path / "out"
     argv = ["rl", "train", "--algo", "ppo", "--env", "torque", "--timesteps", "100", "--seed", "0"]
     assert cli.main([*argv, "--out", str(out), "--no-progress"]) == 130
@@ -201,7 +201,7 @@ class _Recorder:
 def test_torque_features_are_the_same_in_training_and_evaluation_and_mean_what_they_say():
     from tune.rl.features import FEATURE_NAMES, ReferenceRates
     from tune.rl.policy import SB3Policy
-    from tune.rl.train import ExtendedObservations
+    from tune.rl.wrappers import ExtendedObservations
     from wmr_gym.sb3 import WMRVecEnv
 
     model = _Recorder()
@@ -251,7 +251,7 @@ def test_the_gains_policy_observes_the_tracking_errors_and_fine_errors_without_v
     from tune.rl import config
     from tune.rl.features import ReferenceRates, features_from_dict
     from tune.rl.policy import SB3Policy
-    from tune.rl.train import ExtendedObservations
+    from tune.rl.wrappers import ExtendedObservations
     from wmr_gym.envs import WMREnv
     from wmr_gym.envs.observation import GAINS_NAMES
     from wmr_gym.sb3 import WMRVecEnv

@@ -14,7 +14,7 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3 import PPO, SAC, TD3  # noqa: E402
 
-from tune.rl.forward import DeterministicActor, _dense  # noqa: E402
+from tune.rl.forward import DeterministicActor, dense  # noqa: E402
 from tune.rl.policy import policy_from_files  # noqa: E402
 from wmr_gym.sb3 import WMRVecEnv  # noqa: E402
 
@@ -78,7 +78,7 @@ def test_dense_sums_in_index_order():
     weights = rng.normal(size=(7, 300)) * 10.0 ** rng.integers(-6, 6, size=(7, 300))
     bias = rng.normal(size=7)
     x = rng.normal(size=300)
-    out = _dense(np.ascontiguousarray(weights.T), bias, x[None])[0]
+    out = dense(np.ascontiguousarray(weights.T), bias, x[None])[0]
     for i in range(7):
         total = 0.0
         for j in range(300):

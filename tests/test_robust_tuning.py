@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune.cli import main
-from tune.objective import Objective
-from tune.robust import held_out_scores
-from tune.settings import SearchConfig
+from tune.commands import main
+from tune.search.held_out import held_out_scores
+from tune.search.objective import Objective
+from tune.search.settings import SearchConfig
 from wmr_gym import ScenarioSet
 from wmr_gym.cost import risk_cost
 
@@ -75,8 +75,8 @@ def test_tune_with_a_scenario_set_writes_held_out_scores(tmp_path):
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--risk", "cvar:2"], r"--risk: risk must be 'mean' or 'cvar:A' with 0 < A <= 1, got 'cvar:2'"),
-        (["--variants", "0"], r"--variants must be in \[1, 100000\], got 0"),
+        (["--risk", "cvar:2"], r"--risk must be 'mean' or 'cvar:A' with 0 < A <= 1, got 'cvar:2'"),
+        (["--variants", "0"], r"--variants must be an integer in \[1, 100000\], got 0"),
         (["--scenario", "circle"], r"--scenario and --scenario-set exclude each other"),
     ],
 )  # fmt: skip

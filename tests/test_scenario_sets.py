@@ -72,7 +72,10 @@ def test_a_whole_set_runs_in_one_batched_call_with_finite_metrics():
         (lambda: scenario_set("windy", 3), r"unknown scenario set 'windy'; allowed: nominal"),
         (lambda: scenario_set("nominal", 0), r"n must be an integer in \[1, 100000\], got 0"),
         (lambda: scenario_set("nominal", 2.5), r"n must be an integer .* got 2\.5"),
-        (lambda: scenario_set("nominal", 3, seed=-1), r"seed must be an integer >= 0, got -1"),
+        (
+            lambda: scenario_set("nominal", 3, seed=-1),
+            r"seed must be an integer in \[0, 4294967295\], got -1",
+        ),
         (lambda: scenario_set("nominal", 3, split="test"), r"unknown split 'test'; allowed"),
         (lambda: ScenarioSet("nominal").variant(-1), r"variant index must be .* got -1"),
     ],

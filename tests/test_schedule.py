@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import cli
+from tune import commands as cli
 from tune.rl import config
-from tune.rl.schedule import ErrorSchedule, fit_schedule, schedule_costs, schedule_of
-from tune.rl.schedule_command import load_schedule
+from tune.rl.schedule import ErrorSchedule, fit_schedule, load_schedule, schedule_costs, schedule_of
 from wmr_gym.envs.observation import OBS
 from wmr_gym.policies import FixedGains, run_policies
 
@@ -99,8 +98,11 @@ def test_rl_schedule_writes_a_finite_schedule_file_and_compare_scores_it(tmp_pat
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--evaluations", "0", "--seed", "0"], "--evaluations must be in 1..1000000, got 0"),
-        (["--evaluations", "5", "--seed", "-1"], "--seed must be in"),
+        (
+            ["--evaluations", "0", "--seed", "0"],
+            "--evaluations must be an integer in [1, 1000000], got 0",
+        ),
+        (["--evaluations", "5", "--seed", "-1"], "--seed must be an integer in"),
         (["--evaluations", "5", "--seed", "0", "--variants", "x"], "--variants must be an integer"),
     ],
 )

@@ -8,11 +8,11 @@ import json
 
 import pytest
 
-from tune import sweep
-from tune.cli import main
-from tune.errors import CliError
-from tune.search import run_search
-from tune.sweep_spec import MAX_CELLS, expand
+from tune.commands import main
+from tune.errors import InputError
+from tune.search import sweep
+from tune.search.loop import run_search
+from tune.search.sweep_spec import MAX_CELLS, expand
 
 SMALL = {"optimizer": "random", "scenarios": "paper-origin", "budget": 20, "popsize": 10}
 
@@ -69,7 +69,7 @@ def test_a_scenario_set_cell_aggregates_over_its_training_variants():
     ],
 )
 def test_a_bad_spec_is_one_error_naming_the_key_and_value(spec, message):
-    with pytest.raises(CliError, match=None) as info:
+    with pytest.raises(InputError, match=None) as info:
         expand(spec)
     assert message in str(info.value)
 

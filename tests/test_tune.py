@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune import main_job, reproduce
-from tune.checkpoint import load_checkpoint
-from tune.cli import build_parser, main
-from tune.objective import Objective
-from tune.optimizers import CMAES, OPTIMIZERS, make_optimizer
-from tune.report import non_dominated
-from tune.search import run_search
-from tune.settings import SearchConfig
-from tune.tune_command import config_from_args
+from tune.commands import build_parser, main
+from tune.commands.tune import config_from_args
+from tune.search.checkpoint import load_checkpoint
+from tune.search.loop import run_search
+from tune.search.objective import Objective
+from tune.search.optimizers import CMAES, OPTIMIZERS, make_optimizer
+from tune.search.pareto import non_dominated
+from tune.search.settings import SearchConfig
+from tune.studies import reproduce
 
 SCENARIOS = ("paper-origin", "paper-offset")
 
@@ -411,7 +411,7 @@ def test_reproduce_report_text_follows_the_gains_and_the_run():
     gains = wmr_gym.BacksteppingGains(k3=30.0, k5=80.0)
     case = reproduce.Case("paper-origin", "backstepping", "test", gains, 1e-3)
     traj = wmr_gym.simulate("paper-origin", "backstepping", gains)
-    text = reproduce._backstepping_origin(case, traj)
+    text = reproduce.backstepping_origin(case, traj)
     # robot at the origin facing +x, the line at 45 deg and 1.4 m/s: omega_c(0) = K3 v_r sin(e3)
     assert f"asks for {30.0 * 1.4 * np.sin(np.pi / 4):.1f} rad/s at once" in text
     assert "faces 45 deg away from the line" in text
@@ -419,22 +419,7 @@ def test_reproduce_report_text_follows_the_gains_and_the_run():
     assert f"The peak torque is {traj.metrics['peak_torque']:.3g} N m, above" in text
 
 
-# --- main job and benchmark ----------------------------------------------------------------------
-
-
-def test_main_job_writes_both_controllers_and_prints_the_table(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(main_job, "MAIN_BUDGET", 20)
-    monkeypatch.setattr(main_job, "ORIGIN_BUDGET", 10)
-    assert main_job.run_main_job(out=tmp_path, progress=False) == 0
-    text = capsys.readouterr().out
-    for word in ("backstepping", "pid", "hand-tuned", "tuned on paper-origin", "settle track"):
-        assert word in text
-    for controller in ("backstepping", "pid"):
-        for folder in (controller, f"{controller}-paper-origin"):
-            summary = json.loads((tmp_path / folder / "summary.json").read_text())
-            assert summary["settings"]["torque_limit"] == 0.3
-            assert summary["settings"]["optimizer"] == "cmaes"
-    assert (tmp_path / "table.md").read_text().startswith("# Tuned vs hand-tuned")
+# --- optimiser comparison -----------------------------------------------------------------------
 
 
 def test_bench_optimizers_writes_its_table(tmp_path, capsys):

@@ -13,12 +13,15 @@ import wmr_gym
 
 pytest.importorskip("stable_baselines3")
 
-from tune import cli  # noqa: E402
-from tune.gains_io import resolve_gains_arg  # noqa: E402
+from tune import commands as cli  # noqa: E402
+from tune.files.gains import resolve_gains_arg  # noqa: E402
 from tune.rl import config, warm_start  # noqa: E402
-from tune.rl.schedule import check_fits  # noqa: E402
-from tune.rl.schedule_command import load_schedule  # noqa: E402
-from tune.rl.train import train, training_stack, validation_score  # noqa: E402
+from tune.rl.callbacks import validation_score  # noqa: E402
+from tune.rl.schedule import (
+    check_fits,  # noqa: E402
+    load_schedule,  # noqa: E402
+)
+from tune.rl.train import train, training_stack  # noqa: E402
 from wmr_gym.policies import FixedGains  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

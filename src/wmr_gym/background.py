@@ -91,6 +91,17 @@ class Background:
             raise value
         return value
 
+    @property
+    def pid(self) -> int | None:
+        """The child's process id."""
+        return self._process.pid
+
+    @property
+    def exitcode(self) -> int | None:
+        """The child's exit status once it has ended (negative: killed by that signal), else
+        None."""
+        return self._process.exitcode
+
     def kill(self) -> None:
         if self._process.is_alive():
             self._process.kill()

@@ -41,7 +41,7 @@ import numpy as np
 from .background import Background
 from .controllers import BacksteppingGains
 from .controllers.kinematic import frame_error
-from .cost import CostWeights, _running_cost
+from .cost import CostWeights, weighted_cost
 from .dynamics import posture_rate, velocity_rate
 from .kernel import COLUMN, STATE, TRACKING_TOLERANCE_HEADING, TRACKING_TOLERANCE_POSITION
 from .params import COEF
@@ -285,14 +285,14 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     itae_p = ca.mtimes(P, ca.DM(tw.T))
     itae_h = ca.mtimes(Q, ca.DM(tw.T))
     energy = h * ca.sumsqr(U)
-    J = _running_cost(weights.position, weights.heading, weights.energy, itae_p, itae_h, energy)
+    J = weighted_cost(weights.position, weights.heading, weights.energy, itae_p, itae_h, energy)
     x_init = x_guess.T
     e_guess = np.asarray(err(x_init, ref))[:, 1:]
     p_guess = np.hypot(e_guess[0], e_guess[1])
     q_guess = np.abs(np.arctan2(e_guess[3], e_guess[2]))
     turns = bool(np.any(q_guess >= 0.5 * math.pi))
     j_guess = float(
-        _running_cost(
+        weighted_cost(
             weights.position,
             weights.heading,
             weights.energy,
@@ -385,7 +385,7 @@ def _terminal(ca, err, x_end, ref_row, delta, exact):
     return g, [0, -sh, 0], [(TRACKING_TOLERANCE_POSITION * tight) ** 2, sh, np.inf]
 
 
-def _target_miss(sc: Scenario, state: np.ndarray, t: float, exact: bool) -> float:
+def target_miss(sc: Scenario, state: np.ndarray, t: float, exact: bool) -> float:
     """How far ``state`` at time t [s] is outside the target: the band (0 inside), or for
     ``exact`` the largest of |e1|, |e2|, |e3|, |v - v_r|, |omega - omega_r| (m, rad, m/s, rad/s)."""
     x_r, y_r, th_r, v_r, w_r, _, _ = _reference(sc, [t])[0]
@@ -450,7 +450,7 @@ def _time_problem(ca, sc, torque_limit, h_max, n, x_guess, u_guess, t_guess, exa
         )
         cols = sol.reshape((n + 1, 8))
         t_opt = n * cols[0, 7]
-        if abs(t_opt - t0) <= 1e-12 or _target_miss(sc, cols[-1, :5], t_opt, exact) <= 1e-9:
+        if abs(t_opt - t0) <= 1e-12 or target_miss(sc, cols[-1, :5], t_opt, exact) <= 1e-9:
             break
         t0, w0 = t_opt, sol.reshape((n + 1, 8)).T
     else:
@@ -518,7 +518,7 @@ def minimum_time(
     value2, _, _ = _time_problem(ca, sc, limit, dt / 2, 2 * n, x2, u2, value, exact, True)
     h = value / n
     residual = _replay(
-        sc, torques, limit, h, states, lambda tr: _target_miss(sc, _states(tr)[-1], value, exact)
+        sc, torques, limit, h, states, lambda tr: target_miss(sc, _states(tr)[-1], value, exact)
     )
     return Bound(
         kind="minimum_time_exact" if exact else "minimum_time_band",

@@ -9,13 +9,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import vectorize
 
-from ._jit import cached
+from .jit import cached
 from .validation import non_negative
 
 
-def _running_cost(position, heading, energy_weight, itae_position, itae_heading, energy):
+def weighted_cost(position, heading, energy_weight, itae_position, itae_heading, energy):
     """The uncapped cost position * ITAE_position + heading * ITAE_heading + energy_weight *
-    energy: the one formula, a ufunc that broadcasts over arrays and compiles into the envs'
+    energy: the one formula, of plain numbers or symbols (the bounds' CasADi expressions), and
+    as :data:`running_cost` a ufunc that broadcasts over arrays and compiles into the envs'
     per-decision reward loop."""
     return position * itae_position + heading * itae_heading + energy_weight * energy
 
@@ -24,7 +25,7 @@ running_cost = cached(
     lambda **options: vectorize(
         ["float64(float64, float64, float64, float64, float64, float64)"], **options
     ),
-    _running_cost,
+    weighted_cost,
 )
 
 

@@ -1,4 +1,4 @@
-"""Kinematics and Euler-Lagrange dynamics of the robot (paper eq. 1-12, DESIGN.md section 1).
+"""Kinematics and Euler-Lagrange dynamics of the robot (paper eq. 1-12; docs/model.md).
 
 State s = (x, y, theta, v, omega): posture of the centre of mass (x, y in m, theta in rad), linear
 speed v [m/s] along the body axis and yaw rate omega [rad/s], counter-clockwise positive.
@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from ._jit import jit
+from .jit import jit
 from .params import COEF, RobotParams
 from .validation import finite
 

@@ -17,7 +17,7 @@ sample t_N is evaluated (for the metrics and the trajectory row) but not integra
 A member whose state or torque turns non-finite, or whose state leaves the bounds below, stops
 where it is and is flagged diverged; its metrics cover the samples before that.
 
-Each batch loop is one Python function compiled twice (:func:`~wmr_gym._jit.twin_builds`):
+Each batch loop is one Python function compiled twice (:func:`~wmr_gym.jit.twin_builds`):
 threaded over members, and on one thread for a handful of members.
 """
 
@@ -29,13 +29,13 @@ from collections import namedtuple
 import numpy as np
 from numba import prange
 
-from ._jit import jit, twin_builds
 from .angles import angle_of
 from .controllers import BacksteppingGains, PIDGains
 from .controllers.backstepping import backstepping_torques
 from .controllers.kinematic import frame_error, velocity_command
 from .controllers.pid import pid_output
 from .dynamics import posture_rate, state_rate, velocity_rate, wheel_torques
+from .jit import jit, twin_builds
 from .layouts import index_table
 from .params import COEF
 from .realism import (
@@ -318,7 +318,7 @@ def _actuate(tau, velocity, rz, plant, delayed, k):
 
 
 @jit
-def _disturbance(rz, seed, k, dt, last):
+def disturbance_torques(rz, seed, k, dt, last):
     """(tau_d,R, tau_d,L) [N m] held over sample k (:mod:`wmr_gym.realism`); the noise kind
     updates its last value ``last`` in place."""
     kind = rz[REALISM.disturbance_kind]
@@ -588,7 +588,7 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
         true = (x, y, cos_th, sin_th, v, w)
         seen = true
         if imp is not None:
-            if noisy_sensors:  # the controller sees measurements (DESIGN.md section 6)
+            if noisy_sensors:  # the controller sees measurements (docs/library.md)
                 xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
                 seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
         tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = _control(
@@ -604,7 +604,7 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
             if realistic:
                 tau_r, tau_l = _actuate((tau_r, tau_l), (v, w), rz, plant, ms.delayed[j], k)
                 if loaded:
-                    d_r, d_l = _disturbance(rz, seed, k, dt, ms.disturbance[j])
+                    d_r, d_l = disturbance_torques(rz, seed, k, dt, ms.disturbance[j])
                     load = (True, d_r, d_l, friction[0], friction[1], friction[2])
         if not (abs(tau_r) < math.inf and abs(tau_l) < math.inf) or not (
             tau_r * tau_r + tau_l * tau_l < math.inf  # the energy integral stays finite

@@ -1,4 +1,4 @@
-"""Physical parameters of the differential-drive robot (DESIGN.md section 1).
+"""Physical parameters of the differential-drive robot (docs/model.md).
 
 The paper gives no parameter set; its linearisation (eq. 10-12) pins four combinations
 (a = 0.03 m, m a / (m a^2 + I) = 16.67 1/m, 1/(m r) = 103 1/(kg m), L / (2 r (m a^2 + I)) = 7159)
@@ -56,7 +56,7 @@ class RobotParams:
 
     @classmethod
     def paper(cls) -> RobotParams:
-        """The parameter set of DESIGN.md section 1, consistent with the paper's eq. (10)-(12)."""
+        """The parameter set of docs/model.md, consistent with the paper's eq. (10)-(12)."""
         return cls()
 
     @property

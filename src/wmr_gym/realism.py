@@ -45,14 +45,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ._jit import jit
+from .jit import jit
 from .layouts import index_table
 from .params import RobotParams
-from .validation import finite, non_negative, one_of, positive
+from .validation import finite, integer, non_negative, one_of, positive
 
 DISTURBANCE_KINDS = {"none": 0, "constant": 1, "step": 2, "noise": 3}
 NO_DISTURBANCE, CONSTANT, STEP, NOISE = 0, 1, 2, 3
 MAX_DELAY = 1000  # samples
+NOISE_SEED_MAX = 2**63 - 1  # the noise key: any non-negative int64 (variants draw theirs)
 
 # The per-member parameter row the kernel reads (Members.realism).
 REALISM = index_table(
@@ -138,22 +139,10 @@ class Realism:
             raise ValueError(
                 f"sensor_noise must be 5 standard deviations >= 0, got {self.sensor_noise!r}"
             )
-        if (
-            isinstance(self.delay, bool)
-            or not isinstance(self.delay, (int, np.integer))
-            or not 0 <= self.delay <= MAX_DELAY
-        ):
-            raise ValueError(
-                f"delay must be a whole number of samples in [0, {MAX_DELAY}], got {self.delay!r}"
-            )
+        integer("delay", self.delay, 0, MAX_DELAY, "a whole number of samples")
         if min(_numbers("mismatch", self.mismatch, 5)) <= -1:
             raise ValueError(f"mismatch fractions must be > -1, got {self.mismatch!r}")
-        if (
-            isinstance(self.seed, bool)
-            or not isinstance(self.seed, (int, np.integer))
-            or not 0 <= self.seed < 2**63
-        ):
-            raise ValueError(f"seed must be an integer in [0, 2**63), got {self.seed!r}")
+        integer("seed", self.seed, 0, NOISE_SEED_MAX)
 
     @property
     def active(self) -> bool:

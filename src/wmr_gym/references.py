@@ -1,4 +1,4 @@
-"""Analytic reference trajectories for the tracked point (DESIGN.md section 2).
+"""Analytic reference trajectories for the tracked point (docs/model.md).
 
 A reference is a planar curve p_r(t) = (x_r(t), y_r(t)) followed by a virtual unicycle: its heading
 theta_r is the tangent direction, v_r = |p_r_dot| > 0 and omega_r = theta_r_dot. Each kind supplies
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
 from .angles import angle_of
+from .jit import jit
 from .layouts import index_table
 from .validation import positive
 

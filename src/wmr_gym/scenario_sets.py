@@ -37,7 +37,7 @@ import numpy as np
 from .realism import Realism
 from .references import CircleReference, FigureEightReference, LineReference, SinusoidReference
 from .scenarios import Scenario
-from .validation import one_of
+from .validation import integer, one_of, seed_value
 
 SETS = ("nominal", "mismatch-20", "realistic")
 SPLITS = ("train", "held_out")
@@ -45,6 +45,7 @@ TRAIN_FAMILIES = ("line", "sinusoid")
 HELD_OUT_FAMILIES = ("line", "sinusoid", "circle", "figure-eight")
 DURATION = 10.0  # s: every start reaches the tracking band well within it under tuned gains
 MAX_VARIANTS = 100_000
+MAX_INDEX = 2**63 - 1  # variant indices: any non-negative int64
 MAX_REALISTIC_DELAY = 3  # samples
 
 
@@ -108,12 +109,7 @@ class ScenarioSet:
     def __post_init__(self) -> None:
         one_of("scenario set", self.name, SETS)
         one_of("split", self.split, SPLITS)
-        if (
-            isinstance(self.seed, bool)
-            or not isinstance(self.seed, (int, np.integer))
-            or self.seed < 0
-        ):
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        seed_value("seed", self.seed)
 
     @property
     def max_delay(self) -> int:
@@ -127,12 +123,7 @@ class ScenarioSet:
 
     def variant(self, index: int) -> Scenario:
         """The ``index``-th variant (0 <= index < 2**63)."""
-        if (
-            isinstance(index, bool)
-            or not isinstance(index, (int, np.integer))
-            or not 0 <= index < 2**63
-        ):
-            raise ValueError(f"variant index must be an integer in [0, 2**63), got {index!r}")
+        integer("variant index", index, 0, MAX_INDEX)
         # The task (reference and start) depends on the split and index only, so that variant i
         # of every set is the same task, with or without the set's imperfections.
         key = (SPLITS.index(self.split), int(index))
@@ -158,12 +149,7 @@ class ScenarioSet:
 
     def draw(self, n: int) -> list[Scenario]:
         """Variants 0..n-1."""
-        if (
-            isinstance(n, bool)
-            or not isinstance(n, (int, np.integer))
-            or not 1 <= n <= MAX_VARIANTS
-        ):
-            raise ValueError(f"n must be an integer in [1, {MAX_VARIANTS}], got {n!r}")
+        integer("n", n, 1, MAX_VARIANTS)
         return [self.variant(i) for i in range(n)]
 
 

@@ -14,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+# The largest seed a user gives (of a search, a scenario set, a policy's training): SB3 seeds
+# numpy's legacy global generator, which takes 32 bits, so one range serves every seed.
+SEED_MAX = 2**32 - 1
 # The most integration steps one run may take: about 5 minutes of one core for one robot, and far
 # below where a step count stops being exact in a float or overflows the kernel's int64 counters.
 MAX_STEPS = 10**9
@@ -75,6 +78,27 @@ def finite_vector(name: str, value: Any, size: int, what: str = "numbers") -> np
     ):
         raise ValueError(f"{name} must be {size} finite {what}, got {value!r}")
     return array.astype(float)
+
+
+def integer(
+    name: str, value: Any, low: int, high: int | None = None, what: str = "an integer"
+) -> int:
+    """A whole number in [low, high] (no upper limit if ``high`` is None): Python's and numpy's
+    integers, not bools; ``what`` describes it in the error (``"a whole number of samples"``)."""
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or value < low
+        or (high is not None and value > high)
+    ):
+        allowed = f"{what} >= {low}" if high is None else f"{what} in [{low}, {high}]"
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return int(value)
+
+
+def seed_value(name: str, value: Any) -> int:
+    """A seed: an integer in [0, SEED_MAX]."""
+    return integer(name, value, 0, SEED_MAX)
 
 
 def whole_steps(name: str, span: float, dt: float) -> int:

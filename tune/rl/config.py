@@ -27,9 +27,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from ..search.settings import PAPER_TORQUE_LIMIT
 from .features import FEATURE_NAMES, FINE_SCALE, ReferenceRates
 
-PAPER_TORQUE_LIMIT = 0.3  # N m per wheel: the limit the tuned gains are scored at
 TRAIN_SET = "nominal"  # training split of this set; its held-out split scores the policies
 TRAIN_LOST_BOUND = 5.0  # m: max_position_error while training (starts are at most 2 m off)
 GAINS_CONTROLLER = "backstepping"

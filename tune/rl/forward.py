@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from wmr_gym._jit import jit
+from wmr_gym.jit import jit
 
 # What a layer is: ("linear", transposed weights (in, out), bias (out,)), ("relu",), ("tanh",) or
 # ("clip", low, high).
@@ -28,7 +28,7 @@ Layer = tuple
 
 
 @jit
-def _dense(weights_t, bias, x):
+def dense(weights_t, bias, x):
     """x @ weights_t + bias for a batch x (B, in), weights_t (in, out): each entry summed over
     the inputs in index order (float64), from 0, then the bias added, whatever the batch. The
     loop over outputs is the innermost, so it vectorises without reordering any sum."""
@@ -45,7 +45,7 @@ def _dense(weights_t, bias, x):
 
 
 @jit
-def _tanh(x):
+def tanh_rows(x):
     out = np.empty_like(x)
     for b in range(x.shape[0]):
         for i in range(x.shape[1]):
@@ -123,11 +123,11 @@ class DeterministicActor:
         for layer in self.layers:
             kind = layer[0]
             if kind == "linear":
-                x = _dense(layer[1], layer[2], x)
+                x = dense(layer[1], layer[2], x)
             elif kind == "relu":
                 x = np.maximum(x, 0.0)
             elif kind == "tanh":
-                x = _tanh(x)
+                x = tanh_rows(x)
             else:
                 x = np.clip(x, layer[1], layer[2])
         if self.output == "squash":

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from .features import ReferenceRates, features_from_dict
 
 POLICY_FILE = "policy.json"
@@ -199,3 +200,19 @@ def policy_from_files(model_path: str | os.PathLike) -> tuple[SB3Policy, dict[st
         features_from_dict(doc.get("features")),
     )
     return policy, doc
+
+
+def load_policy(model: str | os.PathLike):
+    """The predictor and ``policy.json`` of ``model``; InputError naming what is wrong."""
+    path = Path(model)
+    if not path.is_file():
+        raise InputError(f"MODEL.zip {os.fspath(model)!r} is not a file")
+    try:
+        return policy_from_files(path)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    except Exception as exc:  # noqa: BLE001  (SB3's loader raises anything for a bad zip)
+        raise InputError(
+            f"MODEL.zip {os.fspath(model)!r} is not a stable-baselines3 model of its "
+            f"policy.json: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}"
+        ) from None

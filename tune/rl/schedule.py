@@ -11,7 +11,7 @@ in the normalised log-gain coordinates of the controller's gains (``Gains.normal
 the gains' box [-1, 1]. ``far = near = 0`` is the controller with the centre's gains.
 
 The fit searches the 11 numbers (far, near, band) with the tuner's CMA-ES
-(:class:`tune.optimizers.CMAES`, in the box [-1, 1]^11): far and near scaled by the gains
+(:class:`tune.search.optimizers.CMAES`, in the box [-1, 1]^11): far and near scaled by the gains
 policies' half-width :data:`tune.rl.config.GAINS_SCALE`, and log10(band) mapped linearly onto
 :data:`BAND_RANGE`. The cost of a candidate is the tuner's: the mean over the training variants
 of minus the gains-mode episode return, which is the cost ``J`` of ``wmr_gym.CostWeights``.
@@ -19,8 +19,10 @@ of minus the gains-mode episode return, which is the cost ``J`` of ``wmr_gym.Cos
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,10 +31,14 @@ from wmr_gym.controllers import Gains, gains_class
 from wmr_gym.envs.observation import OBS
 from wmr_gym.policies import run_policies
 
-from ..optimizers import CMAES, default_popsize
+from ..errors import InputError
+from ..search.optimizers import CMAES, default_popsize
 from . import config
 
 BAND_RANGE = (5e-4, 2.0)  # m: the blend's error scale, searched in log10 between these
+SCHEDULE_FILE = "schedule.json"
+SCHEDULE_FORMAT = 1
+FAR_ERROR = 1.0  # m: an error where the far gains hold (tanh(e / band) = 1 for every band found)
 
 
 @dataclass(frozen=True)
@@ -188,3 +194,56 @@ def fit_schedule(
             schedule_of(best.best_x, centre), best.best_cost, centre_cost, best.evaluations, history
         )
     return FitResult(schedule_of(x0, centre), centre_cost, centre_cost, best.evaluations, history)
+
+
+def schedule_document(
+    result: FitResult, centre: Gains, *, set_seed: int, variants: int, seed: int, wall: float
+) -> dict[str, Any]:
+    """``schedule.json``: the schedule, its gains far from (:data:`FAR_ERROR`) and on the
+    reference, its training cost beside the centre's, and the search's settings and history
+    (``wall``: its wall time [s])."""
+    return {
+        "format": SCHEDULE_FORMAT,
+        "schedule": result.schedule.to_dict(),
+        "gains_far": result.schedule.gains_at(FAR_ERROR),
+        "gains_near": result.schedule.gains_at(0.0),
+        "centre_gains": centre.to_dict(),
+        "train": {
+            "scenario_set": config.TRAIN_SET,
+            "split": "train",
+            "set_seed": set_seed,
+            "variants": variants,
+            "torque_limit": config.PAPER_TORQUE_LIMIT,
+            "mean_cost": result.cost,
+            "centre_mean_cost": result.centre_cost,
+        },
+        "search": {
+            "optimizer": "cmaes",
+            "seed": seed,
+            "evaluations": result.evaluations,
+            "wall_time_s": wall,
+            "history": [list(row) for row in result.history],
+        },
+    }
+
+
+def load_schedule(path: str) -> ErrorSchedule:
+    """The schedule of a ``schedule.json``; InputError naming the file and what is wrong."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"cannot read schedule file {path!r}: {exc.strerror}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"schedule file {path!r} is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("format") != SCHEDULE_FORMAT:
+        raise InputError(f"{path!r} is not a schedule file of format {SCHEDULE_FORMAT}")
+    try:
+        schedule = ErrorSchedule.from_dict(doc.get("schedule"))
+    except ValueError as exc:
+        raise InputError(f"schedule file {path!r}: {exc}") from None
+    if schedule.controller != config.GAINS_CONTROLLER:
+        raise InputError(
+            f"schedule file {path!r}: controller {schedule.controller!r}, expected "
+            f"{config.GAINS_CONTROLLER!r}"
+        )
+    return schedule

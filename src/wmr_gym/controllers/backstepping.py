@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from .._jit import jit
 from ..dynamics import wheel_torques
+from ..jit import jit
 from ..params import COEF
 from .gains import Gains
 

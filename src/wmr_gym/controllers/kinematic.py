@@ -1,4 +1,4 @@
-"""Kinematic tracking law (gains K1-K3): posture error to velocity command (DESIGN.md section 2).
+"""Kinematic tracking law (gains K1-K3): posture error to velocity command (docs/model.md).
 
 The error is expressed in the robot frame (Kanayama et al. 1990), e = R(theta)^T (q_r - q), with
 e3 wrapped to (-pi, pi]. Its dynamics for a tracked point a metres ahead of the axle:
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 
-from .._jit import jit
 from ..angles import angle_of, wrap_angle  # noqa: F401  (wrap_angle is re-exported)
+from ..jit import jit
 
 
 @jit

@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from .._jit import jit
 from ..dynamics import linearize
+from ..jit import jit
 from ..params import RobotParams
 from ..validation import positive
 from .backstepping import KINEMATIC_BOUNDS

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 
 from .. import kernel
-from .._jit import bind
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
+from ..jit import bind
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, check_posture, get_scenario
 from ..simulation import build_batch, validate_dt, validate_torque_limit

@@ -16,9 +16,9 @@ import numpy as np
 from gymnasium import spaces
 from numba import prange
 
-from .._jit import jit, twin_builds
 from ..controllers.kinematic import frame_error
 from ..cost import running_cost
+from ..jit import jit, twin_builds
 from ..kernel import (
     ACC,
     N_COLUMNS,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,7 @@ from ..metrics import metrics_to_dict
 from ..params import COEF
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario
+from ..validation import integer
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
     RobotBatch,
@@ -87,22 +88,9 @@ class WMRVectorEnv(VectorEnv):
         parallel: bool | None = None,
         scenario_set: str | ScenarioSet | None = None,
     ):
-        if (
-            isinstance(num_envs, bool)
-            or not isinstance(num_envs, (int, np.integer))
-            or not 1 <= num_envs <= kernel.MAX_MEMBERS
-        ):
-            raise ValueError(
-                f"num_envs must be an integer in [1, {kernel.MAX_MEMBERS}], got {num_envs!r}"
-            )
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
-            )
+        integer("num_envs", num_envs, 1, kernel.MAX_MEMBERS)
+        if max_episode_steps is not None:
+            integer("max_episode_steps", max_episode_steps, 1)
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.config = make_config(
             controller,
@@ -287,6 +275,13 @@ class WMRVectorEnv(VectorEnv):
         self._close_step()
         ep = r.episodes
         return ep.obs.copy(), ep.reward32.copy(), ep.done.copy()
+
+    def compiled_decision(self) -> Callable[[], Any]:
+        """The one compiled call that a step makes (every member's decision: kernel,
+        observations, rewards), bound to this env's arrays, for measuring what any Python
+        around it costs (``python -m tune perf``); calling it steps the members without any
+        bookkeeping."""
+        return self._robots._step
 
     def _close_step(self) -> None:
         """After a step: which members restart next (terminated or truncated), and the render

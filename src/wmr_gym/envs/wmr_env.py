@@ -33,7 +33,7 @@ class WMREnv(gym.Env):
 
     ## Description
 
-    The robot (DESIGN.md section 1: state x, y, theta of the tracked point a = 0.03 m ahead of the
+    The robot (docs/model.md: state x, y, theta of the tracked point a = 0.03 m ahead of the
     wheel axle, linear speed v, yaw rate omega; wheel torques tau_R, tau_L) must follow a
     scenario's analytic reference q_r(t) with v_r(t), omega_r(t). The physics (RK4) and, in the
     gains mode, the kinematic law and the torque controller run at ``dt`` = 1 ms in the package's

@@ -1,0 +1,96 @@
+"""The command line, ``python -m tune [COMMAND] ...``: one thin module per command.
+
+Each command module has ``add_parser(subparsers)`` (which sets ``func`` on its parser) and
+``run(args)``: it parses, checks what only the command line knows (options that go together,
+output paths, by probing them), calls the library (:mod:`tune.studies`, :mod:`tune.search`,
+:mod:`tune.rl`) and prints. Bad input anywhere raises :class:`~tune.errors.InputError`;
+:func:`main` turns it (and an ``OSError`` from writing an output) into one line on stderr and
+exit status 2, and Ctrl-C (``KeyboardInterrupt``; SIGTERM does the same, see
+:mod:`tune.interrupts`) into the one line ``interrupted`` and exit status 130.
+
+Add a command: a module here with ``add_parser`` and ``run``, listed in :func:`build_parser`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections.abc import Sequence
+
+from .. import interrupts
+from ..errors import InputError
+
+# A negative number as an option's value (``--dt -1e-3``, ``--seed -1``, ``--dt -inf``) rather than
+# an option name, so that the value is reported as bad, not as a missing argument.
+_NEGATIVE_NUMBER = re.compile(
+    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
+)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2, as for every other bad input)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import (
+        bench_optimizers,
+        benchmark,
+        bound,
+        evaluate,
+        perf,
+        reproduce,
+        rl,
+        robustness,
+        sweep,
+        tune,
+    )
+
+    parser = Parser(
+        prog="python -m tune",
+        description="Evaluate, benchmark and tune the wmr_gym controllers. "
+        "With no command, runs the main job (see README).",
+    )
+    sub = parser.add_subparsers(dest="command", parser_class=Parser)
+    for command in (evaluate, perf, reproduce, tune, sweep, bench_optimizers, robustness, bound,
+                    benchmark, rl):  # fmt: skip
+        command.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); its exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        with interrupts.handlers():
+            if not argv:
+                from .main_job import run
+
+                return run()
+            args = build_parser().parse_args(argv)
+            if args.command is None:
+                raise InputError("python -m tune: a command is required")
+            return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return interrupts.stdout_closed()
+    except OSError as exc:
+        print(f"error: {_os_error(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return interrupts.interrupted()
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for an OSError: the file it names and the reason."""
+    reason = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
+    return f"{exc.filename!r}: {reason}" if exc.filename is not None else reason

@@ -1,0 +1,294 @@
+"""``python -m tune tune``: search the gains of one controller with CMA-ES, a GA, NSGA-II or random
+search, checkpointing every generation.
+
+The search itself is :func:`tune.search.loop.run_search`; this module turns the command line into
+a :class:`tune.search.settings.SearchConfig`, which checks every setting. Every input is validated
+before the output folder is created, so bad input writes nothing; the folder is then probed by
+writing (:mod:`tune.files.probe`) and locked for the run (:mod:`tune.files.lock`). SIGINT or
+SIGTERM ends the run with exit status 130 after writing the checkpoint and the best-so-far
+outputs; ``--resume`` continues from the checkpoint in ``--out``, and a fresh run into a folder
+holding one needs ``--overwrite``.
+
+Outputs in ``--out``: see :mod:`tune.search.outputs`, plus ``checkpoint.npz``
+(:mod:`tune.search.checkpoint`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+import wmr_gym
+from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
+from wmr_gym.scenario_sets import SETS
+
+from ..errors import InputError, SettingError
+from ..files.gains import resolve_gains_arg
+from ..files.probe import probe_folder
+from ..interrupts import INTERRUPTED_STATUS
+from ..report.tables import gains_table, metrics_table
+from ..search.checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
+from ..search.executors import check_executor_available, open_executor
+from ..search.held_out import DEFAULT_HELD_OUT, robust_held_out
+from ..search.loop import run_search
+from ..search.optimizers import OPTIMIZERS
+from ..search.settings import (
+    DEFAULT_BUDGET,
+    DEFAULT_VARIANTS,
+    PAPER_SCENARIOS,
+    PAPER_TORQUE_LIMIT,
+    SearchConfig,
+)
+from ..search.state import SearchResult
+from .args import add_executor_option, add_torque_limit_option, int_in, option_of, seed_arg
+
+# The options that go with --scenario-set, and their defaults there.
+SET_OPTIONS = {
+    "--variants": ("variants", DEFAULT_VARIANTS),
+    "--set-seed": ("set_seed", 0),
+    "--risk": ("risk", "mean"),
+    "--held-out": ("held_out", DEFAULT_HELD_OUT),
+    "--nominal-gains": ("nominal_gains", None),
+}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="search a controller's gains (CMA-ES, GA, NSGA-II or random search)",
+        description=(
+            "Search the gains of one controller in normalised log-gain coordinates. The cost is "
+            "the mean over --scenario of the shared tuning cost (wmr_gym.cost). nsga2 searches "
+            "two objectives, the tracking part (ITAE) and the energy part of that cost."
+        ),
+    )
+    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    p.add_argument("--optimizer", default="cmaes", choices=OPTIMIZERS)
+    p.add_argument(
+        "--scenario",
+        action="append",
+        choices=list(wmr_gym.SCENARIOS),
+        metavar="NAME",
+        help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)}); "
+        f"one of {', '.join(wmr_gym.SCENARIOS)}",
+    )
+    p.add_argument(
+        "--scenario-set",
+        choices=SETS,
+        default=None,
+        help="robust tuning: aggregate the cost over --variants training variants of this set "
+        "instead of --scenario, then score on its held-out split",
+    )
+    p.add_argument(
+        "--variants",
+        type=int_in("--variants", 1, MAX_SET_VARIANTS),
+        default=None,
+        help=f"training variants (default {DEFAULT_VARIANTS})",
+    )
+    p.add_argument(
+        "--set-seed",
+        type=seed_arg("--set-seed"),
+        default=None,
+        help="the scenario set's seed (default 0)",
+    )
+    p.add_argument(
+        "--risk",
+        default=None,
+        metavar="{mean,cvar:A}",
+        help="aggregate over variants by their mean or the CVaR of the worst fraction A",
+    )
+    p.add_argument(
+        "--held-out",
+        type=int_in("--held-out", 1, MAX_SET_VARIANTS),
+        default=None,
+        help=f"held-out variants to score on (default {DEFAULT_HELD_OUT})",
+    )
+    p.add_argument(
+        "--nominal-gains",
+        default=None,
+        metavar="FILE.json",
+        help="the nominally tuned gains to compare on the held-out split (default: tune them "
+        "on the same training tasks without the set's imperfections, into OUT/nominal)",
+    )
+    add_torque_limit_option(p, PAPER_TORQUE_LIMIT)
+    p.add_argument(
+        "--budget",
+        type=int_in("--budget", 1),
+        default=DEFAULT_BUDGET,
+        metavar="EVALUATIONS",
+        help=f"candidates to evaluate (default {DEFAULT_BUDGET})",
+    )
+    p.add_argument(
+        "--popsize",
+        type=int_in("--popsize", 1),
+        default=None,
+        help="candidates per generation (default 10 for cmaes, 20 for the others)",
+    )
+    p.add_argument(
+        "--seed", type=seed_arg("--seed"), default=0, help="seed of the optimiser (default 0)"
+    )
+    p.add_argument(
+        "--freeze",
+        default="",
+        metavar="NAME,...",
+        help="gains kept at their start values, e.g. k1,k2,k3",
+    )
+    p.add_argument("--start", default="paper", help="start gains: paper or FILE.json")
+    p.add_argument(
+        "--out", default=None, help="output folder (default results/tune/CONTROLLER-OPTIMIZER)"
+    )
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in an --out that holds a checkpoint, discarding it",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object (summary and timing)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_option(p)
+    p.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace) -> SearchConfig:
+    """The search the arguments describe, checked (:class:`SearchConfig` checks every setting);
+    InputError naming the first problem by its option."""
+    given = [option for option, (name, _) in SET_OPTIONS.items() if getattr(args, name) is not None]
+    robust = {}
+    if args.scenario_set is None:
+        if given:
+            verb = "goes" if len(given) == 1 else "go"
+            raise InputError(f"{', '.join(given)} {verb} with --scenario-set, which is not given")
+    else:
+        if args.scenario:
+            raise InputError("--scenario and --scenario-set exclude each other; give one")
+        for name, default in SET_OPTIONS.values():
+            if getattr(args, name) is None:
+                setattr(args, name, default)
+        robust = {
+            "scenario_set": args.scenario_set,
+            "variants": args.variants,
+            "set_seed": args.set_seed,
+            "risk": args.risk,
+        }
+    if args.start == "design":
+        raise InputError("--start must be paper or FILE.json")
+    start = resolve_gains_arg(args.start, args.controller)
+    freeze = tuple(dict.fromkeys(n.strip() for n in args.freeze.split(",") if n.strip()))
+    try:
+        return SearchConfig(
+            controller=args.controller,
+            optimizer=args.optimizer,
+            scenarios=tuple(args.scenario or PAPER_SCENARIOS),
+            torque_limit=args.torque_limit,
+            budget=args.budget,
+            popsize=args.popsize,
+            seed=args.seed,
+            start=start.to_dict(),
+            freeze=freeze,
+            start_source=args.start if args.start == "paper" else os.path.abspath(args.start),
+            **robust,
+        )
+    except SettingError as exc:
+        raise InputError(option_of(exc)) from None
+
+
+def default_out(config: SearchConfig) -> Path:
+    return Path("results") / "tune" / f"{config.controller}-{config.optimizer}"
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    out = Path(args.out) if args.out is not None else default_out(config)
+    if args.out == "":
+        raise InputError("--out must not be empty")
+    if args.resume and args.overwrite:
+        raise InputError("--resume and --overwrite exclude each other")
+    folders = [out]
+    nominal_gains = None
+    if config.scenario_set is not None:
+        if args.nominal_gains is not None:
+            nominal_gains = resolve_gains_arg(args.nominal_gains, config.controller).to_dict()
+        else:
+            folders.append(out / "nominal")
+    for folder in folders:
+        if not (args.resume or args.overwrite) and any(
+            (folder / name).exists() for name in (CHECKPOINT, LEGACY_CHECKPOINT)
+        ):
+            raise InputError(
+                f"--out {os.fspath(folder)!r} holds the checkpoint of an earlier search; continue "
+                "it with --resume or discard it with --overwrite"
+            )
+    check_executor_available(args.executor)
+    if args.resume:
+        load_checkpoint(out, config)  # refused now, before anything is written
+    probe_folder("--out", out)
+    progress = not args.no_progress
+    with open_executor(args.executor) as executor:
+        result = run_search(config, out, resume=args.resume, progress=progress, executor=executor)
+        if config.scenario_set is not None and result.status == "complete":
+            scores = robust_held_out(
+                result,
+                out,
+                args.held_out,
+                nominal_gains=nominal_gains,
+                resume=args.resume,
+                progress=progress,
+                executor=executor,
+            )
+            if scores is None:
+                return INTERRUPTED_STATUS
+            if not args.json:
+                print(format_held_out(scores, config.scenario_set))
+    if args.json:
+        doc = {**result.summary, "out": os.fspath(out), "timing": result.timing}
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        print_result(result, out)
+    return INTERRUPTED_STATUS if result.status == "interrupted" else 0
+
+
+def print_result(result: SearchResult, out: Path) -> None:
+    """The gains and metrics tables of the hand-tuned and the tuned gains, on stdout."""
+    s = result.summary
+    config = result.config
+    head = (
+        f"{config.controller} tuned with {config.optimizer} on {', '.join(config.scenarios)} "
+        f"(torque limit {config.limit_text()}, seed {config.seed}): "
+        f"{s['evaluations']} evaluations in {s['wall_time_s']:.1f} s"
+    )
+    if result.status == "interrupted":
+        head += f", interrupted after generation {s['generations']} of {config.generations}"
+    print(head)
+    print(gains_table([("hand-tuned", s["hand_tuned"]["gains"]), ("tuned", s["best"]["gains"])]))
+    print()
+    rows = []
+    for label, key in (("hand-tuned", "hand_tuned"), ("tuned", "best")):
+        for name, m in s[key]["metrics"]["scenarios"].items():
+            rows.append((label, name, m))
+    print(metrics_table(rows))
+    print(
+        f"\ncost (mean over scenarios): hand-tuned {s['hand_tuned']['metrics']['cost']:.4g}, "
+        f"tuned {s['best']['metrics']['cost']:.4g}"
+    )
+    print(f"written to {os.fspath(out)}/")
+    if result.status == "interrupted":
+        print("resume with the same options and --resume", file=sys.stderr)
+
+
+def format_held_out(scores: Mapping[str, dict], set_name: str) -> str:
+    """A few lines of text: each gain set's divergences, median and p95 of ITAE and cost."""
+    lines = [f"held-out {set_name} variants ({next(iter(scores.values()))['variants']}):"]
+    for label, entry in scores.items():
+        itae_m = entry["median"].get("itae_position", float("nan"))
+        itae_p = entry["p95"].get("itae_position", float("nan"))
+        lines.append(
+            f"  {label:8s} diverged {entry['diverged']:3d}   ITAE median {itae_m:.4g}  "
+            f"p95 {itae_p:.4g}   cost median {entry['median']['cost']:.4g}  "
+            f"p95 {entry['p95']['cost']:.4g}"
+        )
+    return "\n".join(lines)

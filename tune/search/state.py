@@ -1,0 +1,105 @@
+"""The records of a gain search: its state (what a checkpoint holds) and its result."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wmr_gym.controllers import Gains
+
+from .objective import Evaluation, Objective
+from .optimizers import Optimizer, make_optimizer
+from .settings import SearchConfig
+
+# The columns of a search's history: one row per generation (history.csv, the checkpoint).
+HISTORY_COLUMNS = (
+    "generation",
+    "evaluations",
+    "best_cost",
+    "generation_best_cost",
+    "median_cost",
+    "wall_time_s",
+)
+
+
+@dataclass
+class SearchState:
+    """What a checkpoint holds.
+
+    The best candidate is kept once: its normalised coordinates, cost and the evaluation count are
+    the optimiser's ``result``; ``best`` adds its scores on every scenario.
+
+    Attributes:
+        optimizer: the optimiser, with its RNG and its ``result``.
+        generation: generations run so far.
+        history: one row per generation (:data:`HISTORY_COLUMNS`).
+        best: the best candidate's :class:`Evaluation` (a batch of one), None before the first
+            generation.
+        elapsed_s: search wall time so far [s], over every run of a resumed search.
+        archive: nsga2 only: every candidate's x, gains, objectives and cost.
+    """
+
+    optimizer: Optimizer
+    generation: int = 0
+    history: list = field(default_factory=list)
+    best: Evaluation | None = None
+    elapsed_s: float = 0.0
+    archive: dict | None = None
+
+    @property
+    def evaluations(self) -> int:
+        """Candidates evaluated so far."""
+        return self.optimizer.result.evaluations
+
+    @property
+    def best_cost(self) -> float:
+        """The best cost so far (inf before the first generation)."""
+        return self.optimizer.result.best_cost
+
+    @property
+    def best_x(self) -> np.ndarray | None:
+        """The best candidate's normalised coordinates of the free gains."""
+        return self.optimizer.result.best_x
+
+
+def new_state(config: SearchConfig, objective: Objective) -> SearchState:
+    """A fresh search state with its optimiser."""
+    opt = make_optimizer(config.optimizer, objective.x0, config.popsize, config.seed)
+    state = SearchState(optimizer=opt)
+    if config.optimizer == "nsga2":
+        k, n = objective.n_free, len(objective.cls.names())
+        state.archive = {
+            "x": np.empty((0, k)),
+            "gains": np.empty((0, n)),
+            "objectives": np.empty((0, 2)),
+            "cost": np.empty(0),
+        }
+    return state
+
+
+@dataclass
+class SearchResult:
+    """A finished or interrupted search and the documents written for it.
+
+    Attributes:
+        config: the settings.
+        state: the final state.
+        status: ``"complete"`` or ``"interrupted"``.
+        best: the best gains found.
+        hand_tuned: the paper's gains scored under the same settings.
+        summary: the ``summary.json`` document.
+        timing: warm-up and search times of this run.
+    """
+
+    config: SearchConfig
+    state: SearchState
+    status: str
+    best: Gains
+    hand_tuned: Evaluation
+    summary: dict
+    timing: dict
+
+    @property
+    def best_gains(self) -> dict:
+        return self.best.to_dict()

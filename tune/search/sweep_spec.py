@@ -1,0 +1,189 @@
+"""A sweep's specification: a TOML file of grid axes, expanded into cells (one whole search each).
+
+Every key is an axis: a single value, or a list of values to sweep. The grid is every combination
+of the axes' values, in the order the keys are listed below (the last one varying fastest)::
+
+    controller = ["backstepping", "pid"]          # default: both
+    optimizer = ["cmaes", "ga", "random"]         # default: "cmaes"
+    seed = [0, 1, 2, 3]                           # default: 0
+    scenarios = "paper-origin+paper-offset"       # names joined by "+"; the default
+    torque_limit = 0.3                            # N m, or "none"; default 0.3
+    budget = 1000                                 # evaluations per search; default 1500
+    popsize = 20                                  # default: the optimiser's (10 cmaes, 20 others)
+
+and, for robust tuning instead of ``scenarios``: ``scenario_set`` (a set's name), ``variants``
+(default 32), ``set_seed`` (default 0) and ``risk`` (``"mean"`` or ``"cvar:A"``). Each cell's
+settings are checked exactly as ``python -m tune tune`` checks its command line
+(:class:`tune.search.settings.SearchConfig`), so a cell is the search that command would run.
+A grid of more than :data:`MAX_CELLS` cells is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import os
+import sys
+from dataclasses import dataclass
+
+from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.validation import positive
+
+from ..errors import InputError, SettingError
+from .settings import (
+    DEFAULT_BUDGET,
+    DEFAULT_VARIANTS,
+    PAPER_SCENARIOS,
+    PAPER_TORQUE_LIMIT,
+    SearchConfig,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - the conditional dependency of Python 3.10
+    import tomli as tomllib
+
+MAX_CELLS = 1000  # searches in one sweep
+MAX_SPEC_BYTES = 1_000_000
+
+_INT, _NUMBER_OR_NONE, _TEXT = "an integer", "a number or 'none'", "a string"
+# key: (kind of one value, default); the grid's order is this order.
+AXES: dict[str, tuple[str, object]] = {
+    "controller": (_TEXT, list(CONTROLLERS)),
+    "optimizer": (_TEXT, "cmaes"),
+    "scenarios": (_TEXT, "+".join(PAPER_SCENARIOS)),
+    "scenario_set": (_TEXT, None),
+    "variants": (_INT, DEFAULT_VARIANTS),
+    "set_seed": (_INT, 0),
+    "risk": (_TEXT, "mean"),
+    "torque_limit": (_NUMBER_OR_NONE, PAPER_TORQUE_LIMIT),
+    "budget": (_INT, DEFAULT_BUDGET),
+    "popsize": (_INT, None),
+    "seed": (_INT, 0),
+}
+ROBUST_KEYS = ("scenario_set", "variants", "set_seed", "risk")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One search of a sweep.
+
+    Attributes:
+        params: the cell's axis values (JSON-ready; keys of :data:`AXES` that apply).
+        config: the search's settings.
+    """
+
+    params: dict
+    config: SearchConfig
+
+    @property
+    def key(self) -> str:
+        """A name for the cell's result file, unique to its settings."""
+        text = json.dumps(self.params, sort_keys=True)
+        digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+        p = self.params
+        return f"{p['controller']}-{p['optimizer']}-seed{p['seed']}-{digest}"
+
+    @property
+    def label(self) -> str:
+        return ", ".join(f"{k} {v}" for k, v in self.params.items())
+
+
+def _check_value(key: str, kind: str, value: object) -> object:
+    ok = {
+        _INT: isinstance(value, int) and not isinstance(value, bool),
+        _TEXT: isinstance(value, str),
+        _NUMBER_OR_NONE: (isinstance(value, (int, float)) and not isinstance(value, bool))
+        or (isinstance(value, str) and value.strip().lower() == "none"),
+    }[kind]
+    if not ok:
+        raise InputError(f"{key} must be {kind} or a list of them, got {value!r}")
+    if kind == _NUMBER_OR_NONE:
+        if isinstance(value, str):
+            return None
+        try:
+            return positive(key, value, "N m")
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+    return value
+
+
+def _axis(key: str, raw: object) -> list:
+    kind, _ = AXES[key]
+    values = raw if isinstance(raw, list) else [raw]
+    if not values:
+        raise InputError(f"{key} is an empty list; give at least one value")
+    values = [_check_value(key, kind, v) for v in values]
+    repeated = sorted({repr(v) for v in values if values.count(v) > 1})
+    if repeated:
+        raise InputError(f"{key} lists {', '.join(repeated)} more than once")
+    return values
+
+
+def cell_config(params: dict) -> SearchConfig:
+    """The search of one cell, its settings checked by :class:`SearchConfig` as every search's
+    are; InputError naming the cell and the bad setting."""
+    settings = {k: v for k, v in params.items() if k != "scenarios"}
+    if params.get("scenario_set") is None:
+        settings["scenarios"] = tuple(params["scenarios"].split("+"))
+    try:
+        return SearchConfig(**settings)
+    except SettingError as exc:
+        label = ", ".join(f"{k} {v}" for k, v in params.items())
+        raise InputError(f"cell ({label}): {exc}") from None
+
+
+def expand(spec: dict) -> list[Cell]:
+    """Every cell of a parsed spec, checked; InputError naming the first bad key or value."""
+    unknown = sorted(set(spec) - set(AXES))
+    if unknown:
+        raise InputError(f"unknown key {unknown[0]!r}; allowed: {', '.join(AXES)}")
+    robust = "scenario_set" in spec
+    if robust and "scenarios" in spec:
+        raise InputError("scenarios and scenario_set exclude each other; give one")
+    if not robust:
+        stray = [k for k in ROBUST_KEYS if k in spec]
+        if stray:
+            raise InputError(f"{stray[0]} goes with scenario_set")
+    axes = {}
+    for key, (_, default) in AXES.items():
+        if key in spec:
+            axes[key] = _axis(key, spec[key])
+        elif default is not None and (robust or key not in ROBUST_KEYS):
+            axes[key] = _axis(key, default)
+    if robust:
+        del axes["scenarios"]
+    n = 1
+    for values in axes.values():
+        n *= len(values)
+    if n > MAX_CELLS:
+        raise InputError(f"the grid has {n} cells, more than the {MAX_CELLS} a sweep may hold")
+    cells = []
+    for combo in itertools.product(*axes.values()):
+        params = dict(zip(axes, combo, strict=True))
+        cells.append(Cell(params, cell_config(params)))
+    return cells
+
+
+def load_spec(path: str | os.PathLike) -> list[Cell]:
+    """The cells of the TOML spec at ``path``; InputError (one line, naming the file) if it cannot
+    be read, is not TOML, or holds a bad key or value."""
+    shown = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_SPEC_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"{shown!r}: cannot read the spec ({exc.strerror or exc})") from None
+    if len(data) > MAX_SPEC_BYTES:
+        raise InputError(f"{shown!r}: a spec is at most {MAX_SPEC_BYTES} bytes")
+    try:
+        spec = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"{shown!r}: the spec is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{shown!r}: not valid TOML ({exc})") from None
+    try:
+        return expand(spec)
+    except InputError as exc:
+        raise InputError(f"{shown!r}: {exc}") from None
