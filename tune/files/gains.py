@@ -8,7 +8,6 @@ import math
 import os
 
 import wmr_gym
-from wmr_gym.atomic import write_atomic_text
 from wmr_gym.controllers import Gains, gains_class
 
 from ..errors import InputError
@@ -112,8 +111,3 @@ def resolve_gains_arg(value: str, controller: str) -> Gains:
 
 def gains_document(gains: Gains) -> dict:
     return {"controller": gains.controller, "gains": gains.to_dict()}
-
-
-def save_gains_file(path: str | os.PathLike, gains: Gains) -> None:
-    """Write a gains file atomically."""
-    write_atomic_text(path, lambda f: json.dump(gains_document(gains), f, indent=2))
