@@ -30,7 +30,9 @@ LAYERS = (
     ("tune.studies",),
     ("tune.commands", "tune.__main__"),
 )
-PACKAGE_ROOT = ("tune", 1)  # tune/__init__.py itself, which imports nothing, with the lowest
+# tune/__init__.py itself, which imports nothing when imported, and loads tune.run (of
+# tune.search) on first use: with the command line, at the top
+PACKAGE_ROOT = ("tune", len(LAYERS) - 1)
 
 
 def module_name(path: Path) -> str:

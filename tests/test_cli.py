@@ -13,7 +13,7 @@ import pytest
 import wmr_gym
 from tune.commands import main
 
-HEADER = "t,x,y,theta,v,omega,tau_r,tau_l,e1,e2,e3,z1,z2,v_c,omega_c"
+HEADER = "t,x,y,theta,v,omega,tau_r,tau_l,e1,e2,e3,z1,z2,v_c,omega_c,x_r,y_r,theta_r,v_r,omega_r"
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -28,8 +28,11 @@ def test_evaluate_json_is_the_design_pid_run_and_its_csv_reproduces_the_metrics(
                "--torque-limit", "0.5", "--save-trajectory", str(csv), "--json"])  # fmt: skip
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"controller", "scenario", "gains", "metrics"}
+    assert set(doc) == {"controller", "scenario", "gains", "metrics", "cost", "torque_limit", "dt",
+                        "control_period", "robot"}  # fmt: skip
     assert (doc["controller"], doc["scenario"]) == ("pid", "circle")
+    assert (doc["torque_limit"], doc["dt"], doc["control_period"], doc["robot"]) == (
+        0.5, 1e-3, 1e-3, None)  # fmt: skip
     # --gains design is eq. (15)-(16) in the README's sign convention
     expected_gains = {"k1": 45.0, "k2": 20.0, "k3": 50.0, "kp1": 2 / 103, "ki1": 1.5625 / 103,
                       "kd1": 0.0, "kp2": -(23.33 - 2) / 7159, "ki2": 1.5625 / 7159, "kd2": 0.0}  # fmt: skip
@@ -50,6 +53,15 @@ def test_evaluate_json_is_the_design_pid_run_and_its_csv_reproduces_the_metrics(
     # row k holds the torque applied over [t_k, t_k + dt): the 0.5 N m limit is reached, not passed
     assert np.abs(data[:, 6:8]).max() == m["peak_torque"] == 0.5
     assert not m["diverged"]
+    # the cost is the tuning cost's definition (docs/model.md) applied to the printed metrics
+    w = wmr_gym.CostWeights()
+    expected_cost = (w.position * m["itae_position"] + w.heading * m["itae_heading"]
+                     + w.energy * m["energy"])  # fmt: skip
+    assert doc["cost"] == pytest.approx(min(expected_cost, w.cap), rel=1e-12)
+    # the reference columns are the circle's reference at each row's time
+    ref = wmr_gym.get_scenario("circle").reference(col["t"])
+    for i, name in enumerate(("x_r", "y_r", "theta_r", "v_r", "omega_r")):
+        np.testing.assert_array_equal(col[name], ref[:, i])
 
 
 def test_evaluate_reads_a_gains_file(tmp_path, capsys):
@@ -59,7 +71,8 @@ def test_evaluate_reads_a_gains_file(tmp_path, capsys):
     assert main(["evaluate", "--controller", "backstepping", "--gains", str(path), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["gains"] == gains.to_dict()
-    expected = wmr_gym.simulate("paper-origin", "backstepping", gains).metrics
+    assert doc["torque_limit"] == 0.3  # the one default, the paper's
+    expected = wmr_gym.simulate("paper-origin", "backstepping", gains, torque_limit=0.3).metrics
     assert doc["metrics"]["itae_position"] == pytest.approx(expected["itae_position"], rel=1e-12)
 
 

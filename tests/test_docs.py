@@ -9,6 +9,7 @@ and the numbers the prose quotes for the same runs).
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import subprocess
@@ -157,12 +158,39 @@ def check_sb3_example(ns: dict, printed: str, made: list) -> None:
     assert math.isfinite(float(printed))
 
 
+def check_control_loop_example(ns: dict, printed: str, made: list) -> None:
+    # the loop tracks: the 0.7 m start error is down to a few cm, as the kernel's own 10 ms loop
+    state, scenario = ns["state"], ns["scenario"]
+    x_r, y_r = scenario.reference(20.0)[:2]
+    error = math.hypot(state[0] - x_r, state[1] - y_r)
+    assert printed == f"position error after 20 s: {error:.4f} m\n"
+    kernel_loop = wmr_gym.simulate(scenario, "backstepping", torque_limit=0.3, control_period=0.01)
+    assert error < 0.15
+    assert error == pytest.approx(kernel_loop.metrics["final_position_error"], abs=0.03)
+
+
+def check_own_path_tuning_example(ns: dict, printed: str, made: list) -> None:
+    # tune.run on a Scenario of one's own writes the CLI's outputs and records it as data
+    from wmr_gym.scenario_records import scenario_from_dict
+
+    result, scenario = ns["result"], ns["scenario"]
+    hand, tuned = map(float, printed.split())
+    assert result.status == "complete" and tuned < hand
+    summary = json.loads(Path("mine", "summary.json").read_text())
+    assert summary["best"]["metrics"]["cost"] == tuned
+    assert scenario_from_dict(summary["settings"]["scenarios"][0]) == scenario
+    fresh = wmr_gym.simulate(scenario, "backstepping", result.best, torque_limit=1.0)
+    assert float(wmr_gym.cost_from_metrics(fresh.metrics)) == pytest.approx(tuned, rel=1e-12)
+
+
 CHECKS = {
     ("README.md", 0): check_python_tuning_example,
     ("README.md", 1): check_evaluation_example,
     ("README.md", 2): check_sb3_example,
     ("docs/library.md", 0): check_library_example,
     ("docs/envs.md", 0): check_environment_example,
+    ("docs/own-robot.md", 0): check_control_loop_example,
+    ("docs/own-robot.md", 1): check_own_path_tuning_example,
     ("docs/rl.md", 0): check_policy_example,
 }
 NEEDS_RL = {("README.md", 2)}

@@ -433,8 +433,9 @@ def test_vector_env_rejects_non_finite_actions_and_bad_shapes():
 
 
 def test_step_all_is_same_step_autoreset_and_refuses_while_a_member_waits_for_its_restart():
-    lean = WMRVectorEnv(2, "torque", max_position_error=0.05)
-    gym_style = WMRVectorEnv(2, "torque", max_position_error=0.05)
+    # 1 N m per wheel: member 0's full push loses it before the idle member 1 falls behind
+    lean = WMRVectorEnv(2, "torque", torque_limit=1.0, max_position_error=0.05)
+    gym_style = WMRVectorEnv(2, "torque", torque_limit=1.0, max_position_error=0.05)
     lean.reset(seed=0)
     gym_style.reset(seed=0)
     push = np.array([[1.0, 1.0], [0.0, 0.0]])  # member 0 drives off and is lost

@@ -65,9 +65,13 @@ def test_trajectory_csv_header_is_the_column_table(tmp_path):
     path = tmp_path / "t.csv"
     traj.to_csv(path)
     header, *rows = path.read_text().splitlines()
-    assert tuple(header.split(",")) == kernel.TRAJECTORY_COLUMNS == kernel.COLUMN._fields
+    n = len(kernel.TRAJECTORY_COLUMNS)
+    assert tuple(header.split(","))[:n] == kernel.TRAJECTORY_COLUMNS == kernel.COLUMN._fields
+    assert tuple(header.split(","))[n:] == ("x_r", "y_r", "theta_r", "v_r", "omega_r")
     assert len(rows) == traj.data.shape[0]
-    np.testing.assert_array_equal(np.loadtxt(path, delimiter=",", skiprows=1), traj.data)
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, :n], traj.data)
+    np.testing.assert_array_equal(data[:, n:], traj.reference_rows())
 
 
 @pytest.mark.parametrize("controller", ["torque", "pid"])

@@ -150,10 +150,12 @@ def test_csv_has_the_column_header_and_reloads_to_the_same_data(tmp_path):
     traj.to_csv(path)
     with open(path) as f:
         header = f.readline().strip()
-    assert header == "t,x,y,theta,v,omega,tau_r,tau_l,e1,e2,e3,z1,z2,v_c,omega_c"
+    assert header == (
+        "t,x,y,theta,v,omega,tau_r,tau_l,e1,e2,e3,z1,z2,v_c,omega_c,x_r,y_r,theta_r,v_r,omega_r"
+    )
     reloaded = np.loadtxt(path, delimiter=",", skiprows=1)
-    assert reloaded.shape == traj.data.shape
-    np.testing.assert_allclose(reloaded, traj.data, rtol=1e-9, atol=1e-300)
+    assert reloaded.shape == (traj.data.shape[0], traj.data.shape[1] + 5)
+    np.testing.assert_allclose(reloaded[:, :-5], traj.data, rtol=1e-9, atol=1e-300)
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]  # no temporary file left
 
 

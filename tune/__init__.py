@@ -13,5 +13,20 @@ The package has layers, and imports only point down them (``tests/test_architect
 - :mod:`tune.errors` and :mod:`tune.interrupts`: the error type of bad input; signals and exit
   statuses.
 
-Importing ``tune`` imports none of them (and none of their dependencies).
+Importing ``tune`` imports none of them (and none of their dependencies). Its one function,
+``tune.run`` (:func:`tune.search.api.run`), tunes gains from Python, and is loaded on first use.
 """
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["run"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "run":  # loaded on first use, so that ``import tune`` stays light
+        from .search.api import run
+
+        return run
+    raise AttributeError(f"module 'tune' has no attribute {name!r}")

@@ -2,6 +2,7 @@
 whose centre of mass sits a distance ``a`` ahead of the wheel axle."""
 
 from . import envs  # noqa: F401  (registers the Gymnasium ids)
+from .control_loop import Controller
 from .controllers import BacksteppingGains, Gains, PIDGains, design_pid
 from .cost import CostWeights, cost_from_metrics, mean_cost
 from .dynamics import jacobian, linearize
@@ -12,9 +13,11 @@ from .references import (
     CircleReference,
     FigureEightReference,
     LineReference,
+    PathReference,
     Reference,
     SinusoidReference,
 )
+from .robot_file import Robot, load_robot
 from .scenario_sets import ScenarioSet, scenario_set
 from .scenarios import SCENARIOS, Scenario, get_scenario
 from .simulation import Trajectory, replay_torques, rollout, rollout_many, simulate
@@ -25,13 +28,16 @@ __all__ = [
     "SCENARIOS",
     "BacksteppingGains",
     "CircleReference",
+    "Controller",
     "CostWeights",
     "FigureEightReference",
     "Gains",
     "LineReference",
     "PIDGains",
+    "PathReference",
     "Realism",
     "Reference",
+    "Robot",
     "RobotParams",
     "Scenario",
     "ScenarioSet",
@@ -44,6 +50,7 @@ __all__ = [
     "get_scenario",
     "jacobian",
     "linearize",
+    "load_robot",
     "replay_torques",
     "rollout",
     "rollout_many",

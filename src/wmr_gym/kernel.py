@@ -10,9 +10,11 @@ Data (batch axis first, one row per member, each layout declared once below as a
   wheel torques and the sample window [k0, k1) of the next call.
 - :class:`Horizon`, what the batch shares: number of steps and step length.
 
-Timing: samples t_k = k dt, k = 0..N. At each sample the controller sees the state, its torques
-are saturated and held over [t_k, t_k + dt) while a fixed-step RK4 advances the plant; the last
-sample t_N is evaluated (for the metrics and the trajectory row) but not integrated past.
+Timing: samples t_k = k dt, k = 0..N, dt the control period. At each sample the controller sees
+the state, its torques are saturated and held over [t_k, t_k + dt) while a fixed-step RK4 advances
+the plant in ``Horizon.substeps`` steps of dt / substeps (one by default: the paper's 1 ms for
+both); the last sample t_N is evaluated (for the metrics and the trajectory row) but not
+integrated past. The metrics are sampled at the control period.
 
 A member whose state or torque turns non-finite, or whose state leaves the bounds below, stops
 where it is and is flagged diverged; its metrics cover the samples before that.
@@ -174,8 +176,9 @@ len(MEMORY)), ``acc`` (B, N_ACCUMULATORS), ``zbuf`` (B, n_steps + 1, len(Z_WINDO
 ``disturbance`` (B, 2) the noise disturbance's last value [N m] and ``delayed`` (B, D, 2) the
 commanded torques in flight of an actuator delay of up to D samples [N m]."""
 
-Horizon = namedtuple("Horizon", ("n_steps", "dt"))
-Horizon.__doc__ = "What a batch shares: ``n_steps`` integration steps of ``dt`` seconds."
+Horizon = namedtuple("Horizon", ("n_steps", "dt", "substeps"))
+Horizon.__doc__ = """What a batch shares: ``n_steps`` samples of ``dt`` seconds (the control
+period), each integrated in ``substeps`` RK4 steps of dt / substeps under the held torques."""
 
 RolloutOutput = namedtuple("RolloutOutput", ("metrics", "samples", "traj"))
 RolloutOutput.__doc__ = """Whole-horizon outputs: ``metrics`` (B, N_METRICS), ``samples`` (B,)
@@ -341,14 +344,16 @@ def disturbance_torques(rz, seed, k, dt, last):
 
 
 @jit
-def _control(member, s, t, memory, ext_tau, dt, first):
+def controller_output(member, s, t, memory, ext_tau, dt, first):
     """Controller output at one sample of the state tuple ``s`` = (x, y, cos theta, sin theta,
     v, omega) for ``member`` = (controller kind, gains, nominal coefficients, reference kind,
     reference parameters); updates the PID memory row ``memory``.
 
-    Returns (tau_R, tau_L, e1, e2, e3, z1, z2, v_c, omega_c). For TORQUE the torques are the
-    external ones and z is measured against the reference velocities (v_r, omega_r); an unknown
-    controller kind gives NaN torques, which the caller reports as divergence.
+    Returns (tau_R, tau_L, e1, e2, e3, z1, z2, v_c, omega_c), the torques before saturation
+    (:func:`saturate`). For TORQUE the torques are the external ones and z is measured against
+    the reference velocities (v_r, omega_r); an unknown controller kind gives NaN torques, which
+    the caller reports as divergence. ``dt`` is the control period [s] of the PID's integral and
+    difference; ``first`` marks the first sample after a reset (no previous error yet).
     """
     ctrl, g, nominal, ref_kind, ref = member
     x, y, cos_th, sin_th, v, omega = s
@@ -401,6 +406,26 @@ def _control(member, s, t, memory, ext_tau, dt, first):
     else:
         tau_r, tau_l = math.nan, math.nan
     return tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c
+
+
+@jit
+def saturate(tau_r, tau_l, limit):
+    """The commanded torques clipped to +-``limit`` [N m per wheel] (inf: no limit)."""
+    return min(max(tau_r, -limit), limit), min(max(tau_l, -limit), limit)
+
+
+@jit
+def sample_torques(member, memory, sample, dt, first, limit):
+    """The saturated torques (tau_R, tau_L) [N m] of one controller sample, for a caller's own
+    loop (:class:`~wmr_gym.control_loop.Controller`): ``member`` = (controller kind, gains,
+    nominal coefficients, reference kind, reference parameters) as in :class:`Members`,
+    ``sample`` = (t [s], x [m], y [m], theta [rad], v [m/s], omega [rad/s]); the PID memory row
+    ``memory`` is updated in place. The same functions as :func:`advance_member`."""
+    t, x, y, th, v, w = sample
+    s = (x, y, math.cos(th), math.sin(th), v, w)
+    no_tau = (0.0, 0.0)
+    out = controller_output(member, s, t, memory, no_tau, dt, first)
+    return saturate(out[0], out[1], limit)
 
 
 @jit
@@ -461,6 +486,22 @@ def _within_bounds(s):
         and abs(v) <= MAX_SPEED
         and abs(w) <= MAX_YAW_RATE
     )
+
+
+@jit
+def _hold(s, cos_th, sin_th, tau, load, coef, horizon):
+    """The plant state tuple after one sample period under the held torques ``tau``: ``substeps``
+    RK4 steps of dt / substeps. Returns (state, within bounds); integration stops at the first
+    step that leaves the bounds."""
+    h = horizon.dt / horizon.substeps
+    nxt = _rk4(s, cos_th, sin_th, tau, load, coef, h)
+    ok = _within_bounds(nxt)
+    for _ in range(1, horizon.substeps):
+        if not ok:
+            break
+        nxt = _rk4(nxt, math.cos(nxt[2]), math.sin(nxt[2]), tau, load, coef, h)
+        ok = _within_bounds(nxt)
+    return nxt, ok
 
 
 @jit
@@ -591,15 +632,14 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
             if noisy_sensors:  # the controller sees measurements (docs/library.md)
                 xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
                 seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
-        tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = _control(
+        tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = controller_output(
             member, seen, t, memory, ext_tau, dt, k == 0
         )
         if imp is not None:
             if noisy_sensors:  # the metrics measure the true errors
                 e1, e2, _, _, e3, _, _, _, _ = _errors(member[3], member[4], t, true)
                 z1, z2 = v_c - v, w_c - w
-        tau_r = min(max(tau_r, -limit), limit)
-        tau_l = min(max(tau_l, -limit), limit)
+        tau_r, tau_l = saturate(tau_r, tau_l, limit)
         if imp is not None:
             if realistic:
                 tau_r, tau_l = _actuate((tau_r, tau_l), (v, w), rz, plant, ms.delayed[j], k)
@@ -623,8 +663,14 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
             row[COLUMN.z1], row[COLUMN.z2] = z1, z2
             row[COLUMN.v_c], row[COLUMN.omega_c] = v_c, w_c
         if k < n_steps:
-            nxt = _rk4((x, y, th, v, w), cos_th, sin_th, (tau_r, tau_l), load, plant, dt)
-            if not _within_bounds(nxt):
+            if horizon.substeps == 1:  # the paper's setting: one RK4 step per sample
+                nxt = _rk4((x, y, th, v, w), cos_th, sin_th, (tau_r, tau_l), load, plant, dt)
+                ok = _within_bounds(nxt)
+            else:
+                nxt, ok = _hold(
+                    (x, y, th, v, w), cos_th, sin_th, (tau_r, tau_l), load, plant, horizon
+                )
+            if not ok:
                 acc[ACC.diverged] = 1.0
                 break
             x, y, th, v, w = nxt

@@ -48,7 +48,7 @@ def compute_metrics(trajectory: Trajectory) -> dict:
     out = np.empty(N_METRICS)
     metrics_from_rows(
         np.ascontiguousarray(trajectory.data),
-        Horizon(trajectory.n_steps, trajectory.dt),
+        Horizon(trajectory.n_steps, trajectory.dt, trajectory.substeps),
         trajectory.diverged,
         out,
     )

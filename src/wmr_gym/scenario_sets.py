@@ -10,6 +10,9 @@ task in every set: only the imperfections differ):
   which no training variant contains, all with fresh parameters;
 - a start off the reference: 0-2 m from its point at t = 0 in any direction, heading off by up to
   60 degrees, at rest;
+- the set's robot as designed (``plant``, default :meth:`~wmr_gym.params.RobotParams.paper`,
+  for instance one of a robot file, :func:`wmr_gym.robot_file.load_robot`): the variant's
+  ``Scenario.plant``, so the controllers' model, and the nominal values a mismatch perturbs;
 - the set's imperfections (:class:`~wmr_gym.realism.Realism`):
 
   ========== ===================================================================================
@@ -17,6 +20,7 @@ task in every set: only the imperfections differ):
   ========== ===================================================================================
   nominal    none (the ideal model on varied references and starts)
   mismatch-20 every plant parameter (m, I, r, L, a) off by a uniform fraction in [-20 %, 20 %]
+             of the set's plant
   realistic  that mismatch, and sensor noise (x, y 2-8 mm; theta 0.005-0.02 rad; v 0.01-0.04 m/s;
              omega 0.02-0.08 rad/s), viscous friction b in [0, 1e-4] N m s/rad, Coulomb
              friction c in [0, 5e-3] N m (smoothed over 1 rad/s), a band-limited disturbance
@@ -24,16 +28,18 @@ task in every set: only the imperfections differ):
              and a wheel speed limit of 150 rad/s
   ========== ===================================================================================
 
-Every variant lasts 10 s, so a whole set runs in one batched kernel call.
+Every variant lasts 10 s, so a whole set runs in one batched kernel call. The draws do not depend
+on the plant: variant i of a set around another robot is the same task with the same fractions.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .params import RobotParams
 from .realism import Realism
 from .references import CircleReference, FigureEightReference, LineReference, SinusoidReference
 from .scenarios import Scenario
@@ -100,16 +106,21 @@ class ScenarioSet:
         name: one of ``SETS``.
         split: ``"train"`` or ``"held_out"``.
         seed: the set's seed (an integer >= 0).
+        plant: the robot as designed of every variant (default the paper's); a mismatch scales
+            its parameters.
     """
 
     name: str
     split: str = "train"
     seed: int = 0
+    plant: RobotParams = field(default_factory=RobotParams.paper)
 
     def __post_init__(self) -> None:
         one_of("scenario set", self.name, SETS)
         one_of("split", self.split, SPLITS)
         seed_value("seed", self.seed)
+        if not isinstance(self.plant, RobotParams):
+            raise ValueError(f"plant must be a RobotParams, got {self.plant!r}")
 
     @property
     def max_delay(self) -> int:
@@ -143,6 +154,7 @@ class ScenarioSet:
             reference,
             posture,
             duration=DURATION,
+            plant=self.plant,
             realism=_realism(self.name, rng),
             description=f"{family} reference, {self.name} variant {index} ({self.split} split)",
         )
@@ -153,6 +165,10 @@ class ScenarioSet:
         return [self.variant(i) for i in range(n)]
 
 
-def scenario_set(name: str, n: int, seed: int = 0, *, split: str = "train") -> list[Scenario]:
-    """``n`` seeded variants of the named set's ``split`` (see the module docstring)."""
-    return ScenarioSet(name, split, seed).draw(n)
+def scenario_set(
+    name: str, n: int, seed: int = 0, *, split: str = "train", plant: RobotParams | None = None
+) -> list[Scenario]:
+    """``n`` seeded variants of the named set's ``split`` around ``plant`` (None: the paper's
+    robot); see the module docstring."""
+    plant = RobotParams.paper() if plant is None else plant
+    return ScenarioSet(name, split, seed, plant).draw(n)

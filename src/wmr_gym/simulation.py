@@ -15,17 +15,33 @@ from .atomic import write_atomic_text
 from .controllers import Gains, gains_class
 from .metrics import compute_metrics, metrics_to_dict
 from .params import RobotParams
-from .references import reference_kind
+from .references import REFERENCE_STATE_NAMES, Reference, reference_rows
 from .scenarios import Scenario, get_scenario
 from .validation import one_of, positive, whole_steps
 
 # A kept trajectory takes 8 bytes per column and sample (about 110 B per step).
 MAX_TRAJECTORY_BYTES = 4 * 2**30
+# The reference columns a trajectory file adds after the kernel's.
+REFERENCE_CSV_COLUMNS = REFERENCE_STATE_NAMES[:5]
+# The paper's per-wheel saturation (sec. 6.1) [N m]: the one default of the envs, the commands and
+# Controller. The library's simulate and rollout default to none, the paper's unsaturated figures.
+PAPER_TORQUE_LIMIT = 0.3
 
 
 def validate_dt(dt: float) -> float:
-    """The integration and control period [s]: a finite number > 0."""
+    """The integration step [s]: a finite number > 0."""
     return positive("dt", dt, "s")
+
+
+def sampling(dt: float, control_period: float | None = None) -> tuple[float, int]:
+    """(control period [s], RK4 steps per period) of an integration step ``dt`` [s] and a
+    ``control_period`` [s] (None: ``dt``, the paper's setting), which must be a whole number
+    of steps."""
+    dt = validate_dt(dt)
+    if control_period is None:
+        return dt, 1
+    period = positive("control_period", control_period, "s")
+    return period, whole_steps("control_period", period, dt)
 
 
 def validate_torque_limit(torque_limit: float | None) -> float:
@@ -92,6 +108,7 @@ class Batch:
 
     @property
     def dt(self) -> float:
+        """The control (sample) period [s]."""
         return self.horizon.dt
 
 
@@ -104,21 +121,24 @@ def build_batch(
     dt: float = 1e-3,
     nominal: RobotParams | None = None,
     imperfect: bool = False,
+    control_period: float | None = None,
 ) -> Batch:
     """Kernel inputs for member i = (gains[i], scenarios[i]); ``nominal`` is the controller's
     model of the robot (default: each scenario's plant as designed; the simulated plant is the
-    one its realism options build, :meth:`~wmr_gym.realism.Realism.plant`)."""
+    one its realism options build, :meth:`~wmr_gym.realism.Realism.plant`). The controller
+    samples every ``control_period`` [s] (default ``dt``) and the plant integrates in steps of
+    ``dt`` [s] between samples."""
     ctrl = controller_kind(controller)
     if nominal is not None and not isinstance(nominal, RobotParams):
         raise TypeError(f"nominal must be a RobotParams or None, got {nominal!r}")
-    dt = validate_dt(dt)
+    period, substeps = sampling(dt, control_period)
     limit = validate_torque_limit(torque_limit)
     if not 1 <= len(scenarios) <= kernel.MAX_MEMBERS:
         raise ValueError(f"a batch has 1 to {kernel.MAX_MEMBERS} members, got {len(scenarios)}")
     durations = {s.duration for s in scenarios}
     if len(durations) != 1:
         raise ValueError(f"a batch needs one duration, got {sorted(durations)}")
-    n_steps = horizon_steps(durations.pop(), dt)
+    n_steps = horizon_steps(durations.pop(), period)
     g = pad_gains(gains)
     if g.shape[0] != len(scenarios):
         raise ValueError(f"{g.shape[0]} gain rows for {len(scenarios)} scenarios")
@@ -128,13 +148,14 @@ def build_batch(
         if nominal is None
         else np.tile(nominal.coefficients(), (len(scenarios), 1))
     )
+    ref_kind, ref = reference_rows([s.reference for s in scenarios])
     members = kernel.Members(
         controller=ctrl,
         gains=g,
         plant=plant,
         nominal=nom,
-        ref_kind=np.array([reference_kind(s.reference) for s in scenarios], dtype=np.int64),
-        ref=np.array([s.reference.to_array() for s in scenarios]),
+        ref_kind=ref_kind,
+        ref=ref,
         torque_limit=np.full(len(scenarios), limit),
     )
     imperfections = None
@@ -146,16 +167,17 @@ def build_batch(
     return Batch(
         members=members,
         state0=np.array([s.initial_state() for s in scenarios]),
-        horizon=kernel.Horizon(n_steps, dt),
+        horizon=kernel.Horizon(n_steps, period, substeps),
         imperfections=imperfections,
     )
 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """One closed-loop run. ``data`` has one row per sample t_k = k dt in
-    ``kernel.TRAJECTORY_COLUMNS`` order: the state at t_k and the torque applied over
-    [t_k, t_k + dt). A diverged run stops at its last finite sample."""
+    """One closed-loop run. ``data`` has one row per sample t_k = k dt (``dt`` the control
+    period [s]) in ``kernel.TRAJECTORY_COLUMNS`` order: the state at t_k and the torque applied
+    over [t_k, t_k + dt), integrated in ``substeps`` RK4 steps. A diverged run stops at its
+    last finite sample."""
 
     scenario: str
     controller: str
@@ -165,8 +187,11 @@ class Trajectory:
     diverged: bool
     data: np.ndarray
     torque_limit: float | None = None
+    substeps: int = 1
+    reference: Reference | None = None
 
     columns = kernel.TRAJECTORY_COLUMNS
+    reference_columns = REFERENCE_CSV_COLUMNS
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -182,12 +207,23 @@ class Trajectory:
     def metrics(self) -> dict:
         return compute_metrics(self)
 
+    def reference_rows(self) -> np.ndarray:
+        """(n, 5) reference at each row's time: ``REFERENCE_CSV_COLUMNS`` (x_r [m], y_r [m],
+        theta_r [rad], v_r [m/s], omega_r [rad/s]); no columns without a reference."""
+        if self.reference is None:
+            return np.empty((self.data.shape[0], 0))
+        return self.reference(self.data[:, kernel.COLUMN.t])[:, : len(REFERENCE_CSV_COLUMNS)]
+
     def to_csv(self, path: str | os.PathLike) -> None:
-        """Write the rows with a header line, atomically (temporary file, then rename)."""
+        """Write the rows, then the reference's columns, with a header line, atomically
+        (temporary file, then rename)."""
+        ref = self.reference_rows()
+        header = [*self.columns, *(REFERENCE_CSV_COLUMNS if ref.shape[1] else ())]
+        rows = np.hstack([self.data, ref])
         write_atomic_text(
             path,
             lambda f: np.savetxt(
-                f, self.data, delimiter=",", header=",".join(self.columns), comments="", fmt="%.17g"
+                f, rows, delimiter=",", header=",".join(header), comments="", fmt="%.17g"
             ),
         )
 
@@ -201,6 +237,7 @@ def simulate(
     dt: float = 1e-3,
     nominal: RobotParams | None = None,
     torques: Any = None,
+    control_period: float | None = None,
 ) -> Trajectory:
     """Run one closed loop over the scenario's horizon and keep its trajectory.
 
@@ -211,13 +248,19 @@ def simulate(
         gains: a Gains record of that controller, a ``{name: value}`` dict, an array in the
             record's field order, or ``"paper"``.
         torque_limit: per-wheel saturation [N m]; None for none.
-        dt: integration and control period [s]; the horizon must be a whole number of steps.
+        dt: integration step [s].
         nominal: the controller's model of the robot (default: the scenario's plant).
         torques: for ``"torque"``, (n, 2) wheel torques (tau_R, tau_L) [N m], row k held over
-            [k dt, (k + 1) dt); the run lasts n dt instead of the scenario's duration.
+            one control period from t_k; the run lasts n periods instead of the scenario's
+            duration.
+        control_period: the controller's sample period [s], a whole number of ``dt`` (default
+            ``dt``); the torques are held between samples and the trajectory has one row per
+            sample. The horizon must be a whole number of periods.
     """
     if controller == "torque":
-        return replay_torques(scenario, torques, torque_limit=torque_limit, dt=dt)
+        return replay_torques(
+            scenario, torques, torque_limit=torque_limit, dt=dt, control_period=control_period
+        )
     if torques is not None:
         raise ValueError(f"torques are for controller 'torque', not {controller!r}")
     sc = get_scenario(scenario)
@@ -229,6 +272,7 @@ def simulate(
         torque_limit=torque_limit,
         dt=dt,
         nominal=nominal,
+        control_period=control_period,
     )
     out = run_batch(b, trajectories=True)
     return Trajectory(
@@ -240,6 +284,8 @@ def simulate(
         diverged=bool(out.metrics[0, kernel.METRIC.diverged]),
         data=out.traj[0, : out.samples[0]],
         torque_limit=torque_limit,
+        substeps=b.horizon.substeps,
+        reference=sc.reference,
     )
 
 
@@ -249,13 +295,15 @@ def replay_torques(
     *,
     torque_limit: float | None = None,
     dt: float = 1e-3,
+    control_period: float | None = None,
 ) -> Trajectory:
     """Drive the scenario's robot open loop with a torque sequence and keep its trajectory.
 
-    ``torques`` is (n, 2): row k's (tau_R, tau_L) [N m] is held over [k dt, (k + 1) dt), after
-    saturation at ``torque_limit`` [N m per wheel, None for none]; the run has n steps of ``dt``
-    [s] from the scenario's initial state, whatever its duration, through the kernel's step (the
-    same RK4 and metrics as :func:`simulate`).
+    ``torques`` is (n, 2): row k's (tau_R, tau_L) [N m] is held over [k T, (k + 1) T), T the
+    ``control_period`` [s] (default ``dt``), after saturation at ``torque_limit`` [N m per
+    wheel, None for none]; the run has n periods from the scenario's initial state, whatever its
+    duration, through the kernel's step (the same RK4, in steps of ``dt`` [s], and metrics as
+    :func:`simulate`).
     """
     tau = np.asarray(torques, dtype=float) if torques is not None else np.empty((0, 0))
     if tau.ndim != 2 or tau.shape[1] != 2 or tau.shape[0] < 1:
@@ -266,10 +314,17 @@ def replay_torques(
     if not np.all(np.isfinite(tau)):
         k = int(np.argwhere(~np.isfinite(tau))[0, 0])
         raise ValueError(f"torques must be finite; row {k} is {tau[k].tolist()}")
-    dt = validate_dt(dt)
+    period, _ = sampling(dt, control_period)
     sc = get_scenario(scenario)
-    sc = sc.with_options(duration=tau.shape[0] * dt)
-    b = build_batch([sc], "torque", np.zeros((1, 1)), torque_limit=torque_limit, dt=dt)
+    sc = sc.with_options(duration=tau.shape[0] * period)
+    b = build_batch(
+        [sc],
+        "torque",
+        np.zeros((1, 1)),
+        torque_limit=torque_limit,
+        dt=dt,
+        control_period=control_period,
+    )
     out = _outputs(b, trajectories=True)
     kernel.replay_member(
         b.members, b.state0, b.horizon, np.ascontiguousarray(tau), out, b.imperfections
@@ -283,6 +338,8 @@ def replay_torques(
         diverged=bool(out.metrics[0, kernel.METRIC.diverged]),
         data=out.traj[0, : out.samples[0]],
         torque_limit=torque_limit,
+        substeps=b.horizon.substeps,
+        reference=sc.reference,
     )
 
 
@@ -319,6 +376,7 @@ def rollout(
     torque_limit: float | None = None,
     dt: float = 1e-3,
     nominal: RobotParams | None = None,
+    control_period: float | None = None,
 ) -> dict:
     """Metrics of a batch of gain vectors on one scenario, no trajectories kept.
 
@@ -332,6 +390,7 @@ def rollout(
         torque_limit=torque_limit,
         dt=dt,
         nominal=nominal,
+        control_period=control_period,
         _squeeze=True,
     )
 
@@ -344,12 +403,14 @@ def rollout_many(
     torque_limit: float | None = None,
     dt: float = 1e-3,
     nominal: RobotParams | None = None,
+    control_period: float | None = None,
     _squeeze: bool = False,
 ) -> dict:
     """Metrics of every (gain vector, scenario) pair in one batched kernel call.
 
     Returns ``{metric: (P, S) array}`` for P gain rows and S scenarios (``(P,)`` from
-    :func:`rollout`). Scenarios of different durations are run in one call per duration.
+    :func:`rollout`). Scenarios of different durations are run in one call per duration;
+    ``dt`` and ``control_period`` [s] as in :func:`simulate`.
     """
     cls = gains_class(controller)
     g = np.atleast_2d(np.asarray(gains, dtype=float))
@@ -380,6 +441,7 @@ def rollout_many(
             torque_limit=torque_limit,
             dt=dt,
             nominal=nominal,
+            control_period=control_period,
         )
         out[:, cols, :] = run_batch(b).metrics.reshape(P, len(cols), kernel.N_METRICS)
     metrics = metrics_to_dict(out)

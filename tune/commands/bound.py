@@ -15,19 +15,28 @@ from ..files.probe import probe_folder
 from ..search.settings import PAPER_TORQUE_LIMIT
 from ..studies import bounds as bound_cache
 from ..studies.bounds import CACHE, KINDS
+from . import task
 from .args import positive_float
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("bound", help="optimal open-loop bounds (needs CasADi)")
-    p.add_argument("--scenario", required=True, choices=list(wmr_gym.SCENARIOS))
+    p.add_argument(
+        "--scenario",
+        default=None,
+        choices=list(wmr_gym.SCENARIOS),
+        help="a built-in scenario (or --path)",
+    )
+    task.add_path_options(p)
     p.add_argument(
         "--torque-limit",
         type=positive_float("--torque-limit"),
-        default=PAPER_TORQUE_LIMIT,
+        default=None,
         metavar="NM",
-        help=f"per-wheel torque limit [N m] (default {PAPER_TORQUE_LIMIT})",
+        help=f"per-wheel torque limit [N m] (default: the --robot file's torque_limit, else "
+        f"{PAPER_TORQUE_LIMIT})",
     )
+    task.add_robot_option(p)
     p.add_argument(
         "--window",
         type=positive_float("--window"),
@@ -41,17 +50,37 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    robot = task.robot_of(args)
+    if robot is not None and robot.has_realism:
+        raise InputError(
+            f"--robot {args.robot!r} has a [realism] table; the bounds are for the ideal model"
+        )
+    limit = args.torque_limit
+    if limit is None:
+        limit = PAPER_TORQUE_LIMIT if robot is None else robot.torque_limit_or(PAPER_TORQUE_LIMIT)
+    if limit is None:
+        raise InputError(
+            f'--robot {args.robot!r} has torque_limit = "none"; a bound needs a finite limit: '
+            "give --torque-limit"
+        )
+    scenario = task.path_scenario(args, robot, 1e-3)  # the bounds' own 1 ms steps
+    if (scenario is None) == (args.scenario is None):
+        raise InputError("give one of --scenario and --path")
+    if scenario is None:
+        scenario = wmr_gym.get_scenario(task.named_scenarios([args.scenario], robot)[0])
     if args.window is not None:
         from wmr_gym.bounds import horizon_steps_within
 
         try:
-            horizon_steps_within(args.window, 1e-3, wmr_gym.get_scenario(args.scenario).duration)
+            horizon_steps_within(args.window, 1e-3, scenario.duration)
         except ValueError as exc:
             raise InputError(f"--window: {exc}") from None
     out = probe_folder("--out", args.out) if args.out is not None else None
     probe_folder("the bound cache", CACHE)
     bound_cache.require_casadi()
-    solved = bound_cache.solve(args.scenario, args.torque_limit, args.window)
+    solved = bound_cache.solve(
+        args.scenario if bound_cache.task_tag(scenario) == "" else scenario, limit, args.window
+    )
     bound_cache.store(solved, args.window, out)
     if args.json:
         print(json.dumps(solved.doc, allow_nan=False))
@@ -62,6 +91,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _text(doc: dict, results: dict) -> str:
     lines = [f"bounds on {doc['scenario']} at {doc['torque_limit']:g} N m per wheel"]
+    if "task" in doc:
+        plant = doc["task"]["plant"]
+        lines[0] += " on the robot " + ", ".join(f"{k} = {v:g}" for k, v in plant.items())
     units = {"minimum_time_band": "s", "minimum_time_exact": "s", "minimum_cost": "cost units"}
     for kind in KINDS:
         b = results[kind]

@@ -1,7 +1,7 @@
 """``python -m tune evaluate``: one closed-loop run, its metrics and optionally its trajectory.
 
-The run is capped at ``MAX_STEPS`` integration steps (duration / dt), checked before it starts: a
-trajectory keeps about ``BYTES_PER_STEP`` bytes per step. A run whose metrics or trajectory hold
+The run is capped at ``MAX_STEPS`` samples (duration / control period), checked before it starts:
+a trajectory keeps about ``BYTES_PER_STEP`` bytes per sample. A run whose metrics or trajectory hold
 a non-finite number (a state beyond what the model can represent) is reported on one line and
 prints and writes nothing, so every number out is finite and the JSON stays valid JSON.
 """
@@ -10,17 +10,21 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 import numpy as np
 
 import wmr_gym
+from wmr_gym import Scenario
 from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.cost import cost_from_metrics
 from wmr_gym.simulation import horizon_steps
 
 from ..errors import InputError
 from ..files.gains import resolve_gains_arg
+from ..files.path_csv import feedforward_warning
 from ..files.probe import probe_file
-from .args import positive_float, torque_limit_arg
+from . import task
 from .printing import print_result
 
 MAX_STEPS = 2_000_000  # integration steps of one run: 20 s at dt = 10 us
@@ -30,52 +34,80 @@ BYTES_PER_STEP = 130  # memory a kept trajectory needs per step (15 float64 colu
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="simulate one controller on one scenario")
     p.add_argument("--controller", required=True, choices=sorted(CONTROLLERS))
-    p.add_argument("--gains", default="paper", help="paper, design (PID only) or FILE.json")
-    p.add_argument("--scenario", default="paper-origin", choices=list(wmr_gym.SCENARIOS))
     p.add_argument(
-        "--torque-limit",
-        type=torque_limit_arg,
+        "--gains",
+        default="paper",
+        help="paper, design (PID only), a gains FILE.json, a search's summary.json or a sweep "
+        "cell's record",
+    )
+    p.add_argument(
+        "--scenario",
         default=None,
-        metavar="NM",
-        help="per-wheel torque limit [N m] or 'none' (default: none)",
+        choices=list(wmr_gym.SCENARIOS),
+        help="a built-in scenario (default paper-origin, unless --path)",
     )
+    task.add_path_options(p)
+    task.add_robot_option(p)
+    task.add_limit_option(p)
+    task.add_timing_options(p)
     p.add_argument(
-        "--dt",
-        type=positive_float("--dt"),
-        default=1e-3,
-        metavar="S",
-        help=f"integration and control period [s] (default 0.001; at most {MAX_STEPS} steps)",
+        "--save-trajectory",
+        metavar="FILE.csv",
+        help="write the trajectory as CSV (the kernel's columns, then the reference's)",
     )
-    p.add_argument("--save-trajectory", metavar="FILE.csv", help="write the trajectory as CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
-def check_steps(scenario: str, dt: float) -> None:
-    """InputError if the run of ``scenario`` at ``dt`` takes more than ``MAX_STEPS`` steps, or its
-    duration is not a whole number of steps."""
-    duration = wmr_gym.get_scenario(scenario).duration
-    steps = duration / dt
+def check_steps(scenario: Scenario, period: float, option: str = "--dt") -> None:
+    """InputError if the run of ``scenario`` at the control ``period`` [s] (the value of
+    ``option``) takes more than ``MAX_STEPS`` samples, or its duration is not a whole number of
+    them."""
+    duration = scenario.duration
+    steps = duration / period
     if not steps <= MAX_STEPS:
         need = f"{steps * BYTES_PER_STEP / 1e9:.3g} GB" if math.isfinite(steps) else "unbounded"
         raise InputError(
-            f"--dt {dt:g} s gives {steps:.3g} steps over {scenario}'s {duration:g} s (memory "
-            f"{need}); at most {MAX_STEPS} steps, so --dt >= {duration / MAX_STEPS:g} s"
+            f"{option} {period:g} s gives {steps:.3g} steps over {scenario.name}'s {duration:g} s "
+            f"(memory {need}); at most {MAX_STEPS} steps, so {option} >= "
+            f"{duration / MAX_STEPS:g} s"
         )
     try:
-        horizon_steps(duration, dt)
+        horizon_steps(duration, period)
     except ValueError as exc:
         raise InputError(str(exc)) from None
 
 
+def scenario_of(args: argparse.Namespace, robot, period: float) -> Scenario:
+    """The one scenario ``--scenario`` or ``--path`` names (on ``--robot``)."""
+    path = task.path_scenario(args, robot, period)
+    if path is not None:
+        if args.scenario is not None:
+            raise InputError("--scenario and --path exclude each other; give one")
+        return path
+    return wmr_gym.get_scenario(task.named_scenarios([args.scenario or "paper-origin"], robot)[0])
+
+
 def run(args: argparse.Namespace) -> int:
     gains = resolve_gains_arg(args.gains, args.controller)
-    check_steps(args.scenario, args.dt)
+    robot = task.robot_of(args)
+    limit = task.torque_limit_of(args, robot)
+    period = task.period_of(args)
+    scenario = scenario_of(args, robot, period)
+    check_steps(scenario, period, "--dt" if args.control_period is None else "--control-period")
     if args.save_trajectory is not None:
         probe_file("--save-trajectory", args.save_trajectory)
+    warning = feedforward_warning(scenario, limit)
+    if warning:
+        print(warning, file=sys.stderr)
     try:
         traj = wmr_gym.simulate(
-            args.scenario, args.controller, gains, torque_limit=args.torque_limit, dt=args.dt
+            scenario,
+            args.controller,
+            gains,
+            torque_limit=limit,
+            dt=args.dt,
+            control_period=args.control_period,
         )
     except ValueError as exc:
         raise InputError(str(exc)) from None
@@ -83,19 +115,33 @@ def run(args: argparse.Namespace) -> int:
     bad = [name for name, value in metrics.items() if not math.isfinite(float(value))]
     if bad or not np.isfinite(traj.data).all():
         raise InputError(
-            f"{args.controller} on {args.scenario} diverged beyond what the model represents "
+            f"{args.controller} on {scenario.name} diverged beyond what the model represents "
             f"(non-finite {', '.join(bad) or 'trajectory values'}); nothing written"
         )
+    cost = float(cost_from_metrics(metrics))
     if args.save_trajectory is not None:
         traj.to_csv(args.save_trajectory)
-    limit = "none" if args.torque_limit is None else f"{args.torque_limit:g} N m"
+    limit_text = "none" if limit is None else f"{limit:g} N m"
+    timing = f"dt = {args.dt:g} s"
+    if args.control_period is not None:
+        timing += f", control period = {period:g} s"
     print_result(
-        {"controller": args.controller, "scenario": args.scenario, "gains": gains.to_dict()},
+        {
+            "controller": args.controller,
+            "scenario": scenario.name,
+            "gains": gains.to_dict(),
+            "torque_limit": limit,
+            "dt": args.dt,
+            "control_period": period,
+            "robot": None if robot is None else robot.source,
+            "cost": cost,
+        },
         metrics,
         args.json,
         [
-            f"{args.controller} on {args.scenario} (dt = {args.dt:g} s, torque limit = {limit})",
+            f"{args.controller} on {scenario.name} ({timing}, torque limit = {limit_text})",
             "gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in gains.to_dict().items()),
+            f"cost: {cost:.6g} (the tuning cost of this run, wmr_gym.cost)",
         ],
     )
     return 0

@@ -29,6 +29,7 @@ from wmr_gym.scenario_sets import SETS
 
 from ..errors import InputError, SettingError
 from ..files.gains import resolve_gains_arg
+from ..files.path_csv import feedforward_warning
 from ..files.probe import probe_folder
 from ..interrupts import INTERRUPTED_STATUS
 from ..report.tables import gains_table, metrics_table
@@ -41,11 +42,11 @@ from ..search.settings import (
     DEFAULT_BUDGET,
     DEFAULT_VARIANTS,
     PAPER_SCENARIOS,
-    PAPER_TORQUE_LIMIT,
     SearchConfig,
 )
 from ..search.state import SearchResult
-from .args import add_executor_option, add_torque_limit_option, int_in, option_of, seed_arg
+from . import task
+from .args import add_executor_option, int_in, option_of, seed_arg
 
 # The options that go with --scenario-set, and their defaults there.
 SET_OPTIONS = {
@@ -115,7 +116,16 @@ def add_parser(sub) -> None:
         help="the nominally tuned gains to compare on the held-out split (default: tune them "
         "on the same training tasks without the set's imperfections, into OUT/nominal)",
     )
-    add_torque_limit_option(p, PAPER_TORQUE_LIMIT)
+    task.add_path_options(p)
+    task.add_robot_option(p)
+    task.add_limit_option(p)
+    task.add_timing_options(p)
+    p.add_argument(
+        "--bounds",
+        default=None,
+        metavar="NAME=LO:HI,...",
+        help="search boxes replacing the default ones of some gains, e.g. k2=0.1:3000",
+    )
     p.add_argument(
         "--budget",
         type=int_in("--budget", 1),
@@ -179,22 +189,68 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
         raise InputError("--start must be paper or FILE.json")
     start = resolve_gains_arg(args.start, args.controller)
     freeze = tuple(dict.fromkeys(n.strip() for n in args.freeze.split(",") if n.strip()))
+    robot = task.robot_of(args)
+    limit = task.torque_limit_of(args, robot)
+    period = task.period_of(args)
+    path = task.path_scenario(args, robot, period)
+    if args.scenario_set is not None:
+        if path is not None:
+            raise InputError("--path and --scenario-set exclude each other; give one")
+        if robot is not None and robot.has_realism:
+            raise InputError(
+                f"--robot {args.robot!r} has a [realism] table; a --scenario-set draws its own "
+                "imperfections, so give a robot file without one"
+            )
+        scenarios: tuple = PAPER_SCENARIOS
+    else:
+        names = list(args.scenario or ([] if path is not None else PAPER_SCENARIOS))
+        scenarios = (*task.named_scenarios(names, robot), *([path] if path else []))
     try:
-        return SearchConfig(
+        config = SearchConfig(
             controller=args.controller,
             optimizer=args.optimizer,
-            scenarios=tuple(args.scenario or PAPER_SCENARIOS),
-            torque_limit=args.torque_limit,
+            scenarios=scenarios,
+            torque_limit=limit,
             budget=args.budget,
             popsize=args.popsize,
             seed=args.seed,
             start=start.to_dict(),
             freeze=freeze,
             start_source=args.start if args.start == "paper" else os.path.abspath(args.start),
+            dt=args.dt,
+            control_period=args.control_period,
+            robot=None if robot is None else robot.params,
+            bounds=parse_bounds(args.bounds),
             **robust,
         )
     except SettingError as exc:
         raise InputError(option_of(exc)) from None
+    if path is not None:
+        warning = feedforward_warning(path, limit)
+        if warning:
+            print(warning, file=sys.stderr)
+    return config
+
+
+def parse_bounds(text: str | None) -> dict | None:
+    """``--bounds NAME=LO:HI,...`` as ``{name: (low, high)}`` (the values are checked by
+    SearchConfig)."""
+    if text is None:
+        return None
+    bounds = {}
+    for item in (part.strip() for part in text.split(",")):
+        name, _, box = item.partition("=")
+        low, _, high = box.partition(":")
+        try:
+            pair = (float(low), float(high))
+        except ValueError:
+            raise InputError(
+                f"--bounds must be NAME=LO:HI,... (e.g. k2=0.1:3000), got {item!r}"
+            ) from None
+        if name.strip() in bounds:
+            raise InputError(f"--bounds gives {name.strip()} more than once")
+        bounds[name.strip()] = pair
+    return bounds
 
 
 def default_out(config: SearchConfig) -> Path:
@@ -244,6 +300,9 @@ def run(args: argparse.Namespace) -> int:
                 return INTERRUPTED_STATUS
             if not args.json:
                 print(format_held_out(scores, config.scenario_set))
+    sys.stdout.flush()  # the search's own lines first, the warnings after them
+    for edge in result.summary["at_bounds"]:
+        print(at_bounds_warning(edge, config), file=sys.stderr)
     if args.json:
         doc = {**result.summary, "out": os.fspath(out), "timing": result.timing}
         print(json.dumps(doc, allow_nan=False))
@@ -252,12 +311,22 @@ def run(args: argparse.Namespace) -> int:
     return INTERRUPTED_STATUS if result.status == "interrupted" else 0
 
 
+def at_bounds_warning(edge: dict, config: SearchConfig) -> str:
+    """The warning line of a tuned gain at its box's edge (``summary.json``'s ``at_bounds``)."""
+    low, high = config.box_record()[edge["gain"]]
+    return (
+        f"warning: tuned {edge['gain']} = {edge['value']:.6g} is at the {edge['edge']} edge of its "
+        f"box [{low:g}, {high:g}]; a wider box may do better (--bounds "
+        f"{edge['gain']}=LO:HI)"
+    )
+
+
 def print_result(result: SearchResult, out: Path) -> None:
     """The gains and metrics tables of the hand-tuned and the tuned gains, on stdout."""
     s = result.summary
     config = result.config
     head = (
-        f"{config.controller} tuned with {config.optimizer} on {', '.join(config.scenarios)} "
+        f"{config.controller} tuned with {config.optimizer} on {', '.join(config.scenario_names)} "
         f"(torque limit {config.limit_text()}, seed {config.seed}): "
         f"{s['evaluations']} evaluations in {s['wall_time_s']:.1f} s"
     )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import codecs
 import json
 import math
 import os
@@ -11,6 +10,7 @@ import wmr_gym
 from wmr_gym.controllers import Gains, gains_class
 
 from ..errors import InputError
+from .text import read_text
 
 MAX_GAINS_FILE_BYTES = 1_000_000  # a gains file is a few hundred bytes
 MAX_INTEGER_DIGITS = 308  # an integer gain with more digits is beyond a float's range
@@ -30,27 +30,7 @@ def _parse_float(text: str) -> float | _TooLarge:
 
 
 def _read_text(path: str | os.PathLike) -> str:
-    name = repr(os.fspath(path))
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_GAINS_FILE_BYTES + 1)
-    except OSError as exc:
-        raise InputError(f"cannot read gains file {name}: {exc.strerror}") from None
-    except ValueError as exc:  # a NUL byte in the name, possible only in-process
-        raise InputError(f"cannot read gains file {name}: {exc}") from None
-    if len(data) > MAX_GAINS_FILE_BYTES:
-        raise InputError(f"gains file {name} is larger than {MAX_GAINS_FILE_BYTES} bytes")
-    if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)) or (
-        len(data) >= 2 and (data[0] == 0) != (data[1] == 0)
-    ):
-        raise InputError(f"gains file {name} is UTF-16 text; save it as UTF-8")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(
-            f"gains file {name} is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset "
-            f"{exc.start})"
-        ) from None
+    return read_text(path, "gains", MAX_GAINS_FILE_BYTES)
 
 
 def _gain_problem(name: str, value: object) -> str | None:
@@ -64,8 +44,26 @@ def _gain_problem(name: str, value: object) -> str | None:
     return None
 
 
+def _as_gains_document(doc: object) -> dict | None:
+    """``{"controller", "gains"}`` of a gains file, of a search's ``summary.json`` (its best
+    gains) or of a sweep cell's record (its ``best_gains``); None for anything else."""
+    if not isinstance(doc, dict):
+        return None
+    if isinstance(doc.get("gains"), dict):
+        return doc
+    settings = doc.get("settings")
+    controller = settings.get("controller") if isinstance(settings, dict) else None
+    best = doc.get("best")
+    if isinstance(best, dict) and isinstance(best.get("gains"), dict):
+        return {"controller": controller, "gains": best["gains"]}
+    if isinstance(doc.get("best_gains"), dict):
+        return {"controller": controller, "gains": doc["best_gains"]}
+    return None
+
+
 def load_gains_file(path: str | os.PathLike, controller: str) -> Gains:
-    """The gains in a JSON gains file for ``controller``; InputError naming any problem (unreadable,
+    """The gains in a JSON gains file for ``controller`` (or the best gains of a search's
+    ``summary.json`` or of a sweep cell's record); InputError naming any problem (unreadable,
     too large, not UTF-8, not JSON, nested too deeply, of another controller, a gain unknown,
     missing, not a number, not finite or beyond a float)."""
     name = repr(os.fspath(path))
@@ -76,9 +74,11 @@ def load_gains_file(path: str | os.PathLike, controller: str) -> Gains:
         raise InputError(f"gains file {name} is not valid JSON: {exc}") from None
     except RecursionError:
         raise InputError(f"gains file {name} is nested too deeply to be a gains file") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("gains"), dict):
+    doc = _as_gains_document(doc)
+    if doc is None:
         raise InputError(
-            f'gains file {name} must hold an object {{"controller": ..., "gains": {{name: value}}}}'
+            f'gains file {name} must hold an object {{"controller": ..., "gains": {{name: value}}}}, '
+            "a search's summary.json or a sweep cell's record"
         )
     if doc.get("controller") != controller:
         shown = doc.get("controller")

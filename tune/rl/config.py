@@ -27,6 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from wmr_gym.robot_file import Robot
+
 from ..search.settings import PAPER_TORQUE_LIMIT
 from .features import FEATURE_NAMES, FINE_SCALE, ReferenceRates
 
@@ -150,9 +152,20 @@ OBSERVATION: dict[str, Observed | None] = {
 N_ENVS = 16  # the zoo's n_envs for this entry; the batch steps 16 robots in one call
 
 
-def env_kwargs(env: str, *, controller: str | None = None, scenario_set: str = TRAIN_SET) -> dict:
-    """The training environment's keyword arguments for :class:`wmr_gym.sb3.WMRVecEnv`."""
+def env_kwargs(
+    env: str,
+    *,
+    controller: str | None = None,
+    scenario_set: str = TRAIN_SET,
+    robot: Robot | None = None,
+) -> dict:
+    """The training environment's keyword arguments for :class:`wmr_gym.sb3.WMRVecEnv`: on the
+    paper's robot at the paper's torque limit, or on ``robot`` (its record, which the saved
+    policy keeps) at its file's limit if it gives one."""
     kwargs: dict[str, Any] = {"torque_limit": PAPER_TORQUE_LIMIT, "scenario_set": scenario_set}
+    if robot is not None:
+        kwargs["torque_limit"] = robot.torque_limit_or(PAPER_TORQUE_LIMIT)
+        kwargs["robot"] = robot.to_dict()
     if env == "torque":
         kwargs["max_position_error"] = TRAIN_LOST_BOUND
         return {"controller": "torque", **kwargs}

@@ -22,6 +22,8 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from wmr_gym.controllers import Gains
 from wmr_gym.envs.observation import GAINS_NAMES, OBS
+from wmr_gym.params import RobotParams
+from wmr_gym.robot_file import Robot
 from wmr_gym.sb3 import WMRVecEnv
 from wmr_gym.scenario_sets import ScenarioSet
 
@@ -139,6 +141,7 @@ def train(
     eval_every: int | None = None,
     validation_variants: int = config.VALIDATION_VARIANTS,
     warm_start: ErrorSchedule | None = None,
+    robot: Robot | None = None,
 ) -> TrainResult:
     """Train ``algo`` for ``timesteps`` env-steps on ``n_envs`` robots of the fair configuration
     of ``env`` ("torque" or "gains"; ``controller`` and the schedule's ``centre`` gains in gains
@@ -148,11 +151,12 @@ def train(
     mode; 0: never) the policy is scored on ``validation_variants`` validation variants
     (:class:`BestOnValidation`) and the best checkpoint is the one returned. ``warm_start``
     (PPO in gains mode): an error schedule the policy is first cloned from
-    (:mod:`tune.rl.warm_start`), its decisions not counted in ``timesteps``."""
+    (:mod:`tune.rl.warm_start`), its decisions not counted in ``timesteps``. ``robot``: train
+    (and validate) on that robot instead of the paper's; the policy's env_kwargs record it."""
     if warm_start is not None and (algo, env) != ("ppo", "gains"):
         raise ValueError(f"warm_start is for PPO in gains mode, not {algo} in {env} mode")
     torch.set_num_threads(1)  # a small MLP: threads only contend with the kernel and others
-    kwargs = config.env_kwargs(env, controller=controller, scenario_set=scenario_set)
+    kwargs = config.env_kwargs(env, controller=controller, scenario_set=scenario_set, robot=robot)
     changes = dict(overrides or {})
     zero_head = env == "gains" and algo == "ppo"  # SAC and TD3 initialise their own way
     if zero_head:
@@ -179,7 +183,8 @@ def train(
     every = config.EVAL_EVERY[env] if eval_every is None else eval_every
     eval_kwargs = config.eval_kwargs(kwargs)
     if every > 0:
-        variants = ScenarioSet(scenario_set, "train", config.VALIDATION_SET_SEED).draw(
+        plant = RobotParams.paper() if robot is None else robot.params
+        variants = ScenarioSet(scenario_set, "train", config.VALIDATION_SET_SEED, plant=plant).draw(
             validation_variants
         )
         callbacks.append(

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import wmr_gym
-from wmr_gym import ScenarioSet, cost_from_metrics
+from wmr_gym import RobotParams, ScenarioSet, cost_from_metrics
 from wmr_gym.controllers import gains_class
 
 from ..files.writers import write_json
@@ -48,7 +48,8 @@ def held_out_scores(
 ) -> dict:
     """``{label: entry}`` of each ``{name: value}`` gain set on ``n`` held-out variants of the
     search's scenario set (same seed), at its torque limit and dt."""
-    variants = ScenarioSet(config.scenario_set, "held_out", config.set_seed).draw(n)
+    plant = RobotParams.paper() if config.robot is None else config.robot
+    variants = ScenarioSet(config.scenario_set, "held_out", config.set_seed, plant=plant).draw(n)
     cls = gains_class(config.controller)
     rows = np.array([cls.from_dict(g).to_array() for g in gains.values()])
     metrics = wmr_gym.rollout_many(

@@ -131,7 +131,8 @@ def _run(
             "evaluations_this_run": run_evals,
             "evaluations_per_s": run_evals / search_s if search_s > 0 else None,
         }
-        summary = summary_document(config, state, status, best, paper, hand)
+        at_bounds = objective.at_bounds(state.best.gains[0])
+        summary = summary_document(config, state, status, best, paper, hand, at_bounds)
         result = SearchResult(config, state, status, best, hand, summary, timing)
         if out is not None:
             write_outputs(Path(out), result, objective)

@@ -103,6 +103,10 @@ def free_gains(controller: str, freeze: Sequence[str]) -> np.ndarray:
     return free
 
 
+# A best gain this close to its box's edge, as a fraction of the box's log width, is reported.
+EDGE_FRACTION = 0.01
+
+
 def _finite_or_none(value: float) -> float | None:
     value = float(value)
     return value if np.isfinite(value) else None
@@ -119,7 +123,9 @@ class Objective:
         start: the start gains (default: the paper's); frozen gains keep these values.
         freeze: names of the gains held at their start values.
         weights: cost weights (default: ``CostWeights()``, the shared default).
-        dt: integration and control period [s].
+        dt: integration step [s].
+        control_period: the controller's sample period [s] (None: ``dt``).
+        bounds: ``{name: (low, high)}`` boxes replacing those of the Gains ``BOUNDS``.
         risk: how the per-scenario costs aggregate (:func:`wmr_gym.cost.risk_cost`): ``"mean"``
             or ``"cvar:A"``, the mean of the worst fraction A.
         executor: where the batched rollouts run (default: this process).
@@ -135,6 +141,8 @@ class Objective:
         freeze: Sequence[str] = (),
         weights: CostWeights | None = None,
         dt: float = 1e-3,
+        control_period: float | None = None,
+        bounds: dict | None = None,
         risk: str = "mean",
         executor: Executor | None = None,
     ) -> None:
@@ -151,6 +159,8 @@ class Objective:
         self.torque_limit = torque_limit
         self.weights = weights or CostWeights()
         self.dt = dt
+        self.control_period = control_period
+        self.box = self.cls.box(bounds)
         self.start = start if start is not None else self.cls.paper()
         if not isinstance(self.start, self.cls):
             raise ValueError(
@@ -170,8 +180,8 @@ class Objective:
     @property
     def x0(self) -> np.ndarray:
         """(k_free,) normalised start of the free gains, clipped into [-1, 1]."""
-        low = self.cls.bounds()[:, 0]
-        x = self.cls.normalize(np.where(self._start > 0, self._start, low))
+        low = self.box[:, 0]
+        x = self.cls.normalize(np.where(self._start > 0, self._start, low), self.box)
         return np.clip(x[self.free], -1.0, 1.0)
 
     def gains(self, x: Any) -> np.ndarray:
@@ -185,14 +195,19 @@ class Objective:
         coords = np.zeros((x.shape[0], self._start.size))
         coords[:, self.free] = x
         full = np.tile(self._start, (x.shape[0], 1))
-        full[:, self.free] = self.cls.denormalize(coords)[:, self.free]
+        full[:, self.free] = self.cls.denormalize(coords, self.box)[:, self.free]
         return full
 
     def evaluate_gains(self, gains: Any) -> Evaluation:
         """Score (P, k) full gain arrays with one batched rollout over every scenario."""
         g = np.atleast_2d(np.asarray(gains, dtype=float))
         metrics = self.executor.rollout_many(
-            self.scenarios, self.controller, g, torque_limit=self.torque_limit, dt=self.dt
+            self.scenarios,
+            self.controller,
+            g,
+            torque_limit=self.torque_limit,
+            dt=self.dt,
+            control_period=self.control_period,
         )
         scenario_cost = cost_from_metrics(metrics, self.weights)
         w = self.weights
@@ -217,6 +232,26 @@ class Objective:
     def __call__(self, x: Any) -> np.ndarray:
         """(P,) mean-over-scenarios costs of (P, k_free) normalised candidates."""
         return self.evaluate(x).cost
+
+    def at_bounds(self, gains_row: np.ndarray) -> list[dict]:
+        """The free gains of ``gains_row`` within ``EDGE_FRACTION`` of their box's width from an
+        edge, in the log coordinates searched: ``[{"gain", "value", "edge", "bound"}]``, where
+        a wider box might do better."""
+        x = self.cls.normalize(np.maximum(np.asarray(gains_row, dtype=float), 1e-300), self.box)
+        found = []
+        for i in self.free:
+            name = self.cls.names()[i]
+            for edge, side, column in (("low", -1.0, 0), ("high", 1.0, 1)):
+                if side * x[i] >= 1.0 - 2.0 * EDGE_FRACTION:
+                    found.append(
+                        {
+                            "gain": name,
+                            "value": float(gains_row[i]),
+                            "edge": edge,
+                            "bound": float(self.box[i, column]),
+                        }
+                    )
+        return found
 
     def record(self, gains_row: np.ndarray) -> Gains:
         """The Gains record of one full gain row."""

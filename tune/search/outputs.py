@@ -31,9 +31,11 @@ def summary_document(
     best: Gains,
     hand_tuned: Gains,
     hand_tuned_scores: Evaluation,
+    at_bounds: list[dict],
 ) -> dict:
     """``summary.json``: the settings, the status, and the best and hand-tuned gains with their
-    metrics on every scenario."""
+    metrics on every scenario; ``at_bounds`` lists the best gains that sit at the search box's
+    edge (:meth:`~tune.search.objective.Objective.at_bounds`)."""
     return {
         "settings": config.settings(),
         "status": status,
@@ -42,11 +44,12 @@ def summary_document(
         "wall_time_s": state.elapsed_s,
         "best": {
             "gains": best.to_dict(),
-            "metrics": _metrics_doc(state.best, config.scenarios),
+            "metrics": _metrics_doc(state.best, config.scenario_names),
         },
+        "at_bounds": at_bounds,
         "hand_tuned": {
             "gains": hand_tuned.to_dict(),
-            "metrics": _metrics_doc(hand_tuned_scores, config.scenarios),
+            "metrics": _metrics_doc(hand_tuned_scores, config.scenario_names),
         },
     }
 
@@ -66,7 +69,7 @@ def write_outputs(out: Path, result: SearchResult, objective: Objective) -> None
     )
     write_json(out / "summary.json", result.summary)
     title = (
-        f"{config.controller}, {config.optimizer}, {', '.join(config.scenarios)}, "
+        f"{config.controller}, {config.optimizer}, {', '.join(config.scenario_names)}, "
         f"torque limit {config.limit_text()}, seed {config.seed}"
     )
     plot_convergence(

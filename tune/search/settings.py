@@ -14,11 +14,13 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import asdict, dataclass, field
 
-from wmr_gym import SCENARIOS, CostWeights, ScenarioSet
+from wmr_gym import SCENARIOS, CostWeights, RobotParams, Scenario, ScenarioSet
 from wmr_gym.controllers import CONTROLLERS, gains_class
 from wmr_gym.cost import parse_risk
+from wmr_gym.scenario_records import scenario_record
 from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
 from wmr_gym.scenario_sets import SETS
+from wmr_gym.simulation import PAPER_TORQUE_LIMIT, sampling
 from wmr_gym.validation import integer, positive, seed_value
 
 from ..errors import SettingError
@@ -27,7 +29,6 @@ from .objective import Objective, free_gains
 from .optimizers import OPTIMIZERS, SIGMA0, default_popsize, min_popsize
 
 PAPER_SCENARIOS = ("paper-origin", "paper-offset")
-PAPER_TORQUE_LIMIT = 0.3  # N m: the PID torque peak the paper reports (sec. 6.2)
 DEFAULT_BUDGET = 1500
 DEFAULT_VARIANTS = 32  # training variants of a robust search
 NSGA2_OBJECTIVES = ("tracking_cost", "energy_cost")
@@ -60,7 +61,8 @@ class SearchConfig:
     Attributes:
         controller: ``"backstepping"`` or ``"pid"``.
         optimizer: one of ``OPTIMIZERS``.
-        scenarios: scenario names; the cost is their mean. With ``scenario_set`` they are the
+        scenarios: scenario names or :class:`~wmr_gym.Scenario` objects (a path of one's own,
+            a robot of one's own); the cost is their mean. With ``scenario_set`` they are the
             names of its training variants, filled in here.
         torque_limit: per-wheel torque limit [N m], None for none.
         budget: evaluations (candidates) allowed; ``budget // popsize`` generations run.
@@ -69,7 +71,13 @@ class SearchConfig:
         start: the start gains ``{name: value}`` (None: the paper's); frozen gains keep these.
         freeze: names of the frozen gains.
         start_source: ``"paper"`` or the start file's path (for the record).
-        dt: integration and control period [s].
+        dt: integration step [s].
+        control_period: the controller's sample period [s], a whole number of ``dt`` (None:
+            ``dt``, the paper's 1 ms).
+        robot: the robot of the named scenarios and of the scenario set's variants (None:
+            each scenario's own, the paper's for the built-in ones).
+        bounds: ``{gain: (low, high)}`` replacing those gains' search boxes (None: the Gains
+            ``BOUNDS``).
         weights: the cost weights (default: the shared ``CostWeights()``).
         scenario_set: a scenario set's name: the cost aggregates over ``variants`` of its
             training split (seed ``set_seed``) instead of named scenarios.
@@ -89,6 +97,9 @@ class SearchConfig:
     freeze: tuple[str, ...] = ()
     start_source: str = "paper"
     dt: float = 1e-3
+    control_period: float | None = None
+    robot: RobotParams | None = None
+    bounds: dict | None = None
     weights: CostWeights = field(default_factory=CostWeights)
     scenario_set: str | None = None
     variants: int = DEFAULT_VARIANTS
@@ -123,6 +134,13 @@ class SearchConfig:
         if self.torque_limit is not None:
             _checked("torque_limit", positive, self.torque_limit)
         _checked("dt", positive, self.dt)
+        if self.control_period is not None:
+            _checked("control_period", lambda name, p: sampling(self.dt, p), self.control_period)
+        if self.robot is not None and not isinstance(self.robot, RobotParams):
+            raise SettingError("robot", f"must be a RobotParams, got {self.robot!r}")
+        if self.bounds is not None:
+            fill("bounds", {k: tuple(v) for k, v in dict(self.bounds).items()})
+            _checked("bounds", lambda name, b: cls.box(b), self.bounds)
         _checked("seed", seed_value, self.seed)
         if self.popsize is None:
             fill("popsize", default_popsize(self.optimizer, n_free))
@@ -151,30 +169,50 @@ class SearchConfig:
                 "budget or lower the population size",
             )
 
-    def _named_scenarios(self) -> tuple[str, ...]:
-        names = tuple(self.scenarios)
-        if not names:
+    def _named_scenarios(self) -> tuple[str | Scenario, ...]:
+        given = tuple(self.scenarios)
+        if not given:
             raise SettingError("scenarios", "must name at least one scenario")
-        repeated = sorted({s for s in names if names.count(s) > 1})
-        if repeated:
-            raise SettingError("scenarios", f"{', '.join(repeated)} given more than once")
-        unknown = [s for s in names if not isinstance(s, str) or s not in SCENARIOS]
+        unknown = [
+            s
+            for s in given
+            if not isinstance(s, Scenario) and not (isinstance(s, str) and s in SCENARIOS)
+        ]
         if unknown:
             raise SettingError(
                 "scenarios",
-                f"has an unknown scenario {unknown[0]!r}; allowed: {', '.join(SCENARIOS)}",
+                f"has an unknown scenario {unknown[0]!r}; allowed: {', '.join(SCENARIOS)} or a "
+                "wmr_gym.Scenario",
             )
-        return names
+        names = [s.name if isinstance(s, Scenario) else s for s in given]
+        repeated = sorted({s for s in names if names.count(s) > 1})
+        if repeated:
+            raise SettingError("scenarios", f"{', '.join(repeated)} given more than once")
+        return given
 
     @property
     def generations(self) -> int:
         return self.budget // self.popsize
 
+    @property
+    def scenario_names(self) -> tuple[str, ...]:
+        """The scenarios' names, in order."""
+        return tuple(s.name if isinstance(s, Scenario) else s for s in self.scenarios)
+
     def tasks(self) -> tuple:
-        """What the cost aggregates over: the scenario names, or the set's training variants."""
+        """What the cost aggregates over: the scenario names (Scenarios where a robot is given
+        or the scenario is not built in), or the set's training variants."""
         if self.scenario_set is None:
-            return self.scenarios
-        return tuple(ScenarioSet(self.scenario_set, "train", self.set_seed).draw(self.variants))
+            if self.robot is None:
+                return self.scenarios
+            return tuple(
+                SCENARIOS[s].with_options(plant=self.robot) if isinstance(s, str) else s
+                for s in self.scenarios
+            )
+        plant = RobotParams.paper() if self.robot is None else self.robot
+        return tuple(
+            ScenarioSet(self.scenario_set, "train", self.set_seed, plant=plant).draw(self.variants)
+        )
 
     def nominal(self) -> SearchConfig:
         """The same search on the same training tasks without the set's imperfections (the
@@ -191,6 +229,8 @@ class SearchConfig:
             freeze=self.freeze,
             weights=self.weights,
             dt=self.dt,
+            control_period=self.control_period,
+            bounds=self.bounds,
             risk=self.risk,
             executor=executor,
         )
@@ -200,7 +240,7 @@ class SearchConfig:
         doc = {
             "controller": self.controller,
             "optimizer": self.optimizer,
-            "scenarios": list(self.scenarios),
+            "scenarios": [scenario_record(s) for s in self.scenarios],
             "torque_limit": self.torque_limit,
             "budget": self.budget,
             "popsize": self.popsize,
@@ -212,8 +252,13 @@ class SearchConfig:
             "dt": self.dt,
             "cost_weights": asdict(self.weights),
             "search_space": "normalised log-gain coordinates in [-1, 1] over the Gains BOUNDS",
-            "bounds": {n: list(b) for n, b in gains_class(self.controller).BOUNDS.items()},
+            "bounds": self.box_record(),
         }
+        # recorded only when set, so that the settings of earlier searches stay as they were
+        if self.control_period is not None:
+            doc["control_period"] = self.control_period
+        if self.robot is not None:
+            doc["robot"] = asdict(self.robot)
         if self.scenario_set is not None:
             doc["scenario_set"] = {
                 "name": self.scenario_set,
@@ -227,6 +272,14 @@ class SearchConfig:
         if self.optimizer == "nsga2":
             doc["objectives"] = list(NSGA2_OBJECTIVES)
         return doc
+
+    def box_record(self) -> dict[str, list[float]]:
+        """``{gain: [low, high]}`` of the search box, the overrides included."""
+        cls = gains_class(self.controller)
+        return {
+            n: [float(lo), float(hi)]
+            for n, (lo, hi) in zip(cls.names(), cls.box(self.bounds), strict=True)
+        }
 
     def limit_text(self) -> str:
         """The torque limit for titles and messages: ``"0.3 N m"`` or ``"none"``."""

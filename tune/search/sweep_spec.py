@@ -12,7 +12,11 @@ of the axes' values, in the order the keys are listed below (the last one varyin
     popsize = 20                                  # default: the optimiser's (10 cmaes, 20 others)
 
 and, for robust tuning instead of ``scenarios``: ``scenario_set`` (a set's name), ``variants``
-(default 32), ``set_seed`` (default 0) and ``risk`` (``"mean"`` or ``"cvar:A"``). Each cell's
+(default 32), ``set_seed`` (default 0) and ``risk`` (``"mean"`` or ``"cvar:A"``). A robot and a
+path of one's own: ``robot = "robot.toml"`` (a robot file; its torque_limit applies unless
+``torque_limit`` is given) and ``path = "waypoints.csv"`` with ``speed = 0.5`` [m/s] for
+waypoints (the cell's scenario, after any ``scenarios`` given), both relative to the spec's
+folder. Each cell's
 settings are checked exactly as ``python -m tune tune`` checks its command line
 (:class:`tune.search.settings.SearchConfig`), so a cell is the search that command would run.
 A grid of more than :data:`MAX_CELLS` cells is refused.
@@ -27,10 +31,13 @@ import os
 import sys
 from dataclasses import dataclass
 
+from wmr_gym import SCENARIOS
 from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.robot_file import load_robot
 from wmr_gym.validation import positive
 
 from ..errors import InputError, SettingError
+from ..files.path_csv import load_path_scenario
 from .settings import (
     DEFAULT_BUDGET,
     DEFAULT_VARIANTS,
@@ -47,7 +54,7 @@ else:  # pragma: no cover - the conditional dependency of Python 3.10
 MAX_CELLS = 1000  # searches in one sweep
 MAX_SPEC_BYTES = 1_000_000
 
-_INT, _NUMBER_OR_NONE, _TEXT = "an integer", "a number or 'none'", "a string"
+_INT, _NUMBER, _NUMBER_OR_NONE, _TEXT = "an integer", "a number", "a number or 'none'", "a string"
 # key: (kind of one value, default); the grid's order is this order.
 AXES: dict[str, tuple[str, object]] = {
     "controller": (_TEXT, list(CONTROLLERS)),
@@ -61,8 +68,12 @@ AXES: dict[str, tuple[str, object]] = {
     "budget": (_INT, DEFAULT_BUDGET),
     "popsize": (_INT, None),
     "seed": (_INT, 0),
+    "robot": (_TEXT, None),
+    "path": (_TEXT, None),
+    "speed": (_NUMBER, None),
 }
 ROBUST_KEYS = ("scenario_set", "variants", "set_seed", "risk")
+FILE_KEYS = ("robot", "path")  # file names, relative to the spec's folder
 
 
 @dataclass(frozen=True)
@@ -94,16 +105,17 @@ def _check_value(key: str, kind: str, value: object) -> object:
     ok = {
         _INT: isinstance(value, int) and not isinstance(value, bool),
         _TEXT: isinstance(value, str),
+        _NUMBER: isinstance(value, (int, float)) and not isinstance(value, bool),
         _NUMBER_OR_NONE: (isinstance(value, (int, float)) and not isinstance(value, bool))
         or (isinstance(value, str) and value.strip().lower() == "none"),
     }[kind]
     if not ok:
         raise InputError(f"{key} must be {kind} or a list of them, got {value!r}")
-    if kind == _NUMBER_OR_NONE:
-        if isinstance(value, str):
-            return None
+    if kind == _NUMBER_OR_NONE and isinstance(value, str):
+        return None
+    if kind in (_NUMBER, _NUMBER_OR_NONE):
         try:
-            return positive(key, value, "N m")
+            return positive(key, value, "m/s" if key == "speed" else "N m")
         except ValueError as exc:
             raise InputError(str(exc)) from None
     return value
@@ -121,21 +133,51 @@ def _axis(key: str, raw: object) -> list:
     return values
 
 
-def cell_config(params: dict) -> SearchConfig:
+def cell_config(params: dict, base: str | os.PathLike = ".") -> SearchConfig:
     """The search of one cell, its settings checked by :class:`SearchConfig` as every search's
-    are; InputError naming the cell and the bad setting."""
-    settings = {k: v for k, v in params.items() if k != "scenarios"}
-    if params.get("scenario_set") is None:
-        settings["scenarios"] = tuple(params["scenarios"].split("+"))
+    are; InputError naming the cell and the bad setting. ``robot`` and ``path`` files are read
+    relative to the folder ``base``."""
+    label = ", ".join(f"{k} {v}" for k, v in params.items())
+    settings = {k: v for k, v in params.items() if k not in ("scenarios", *FILE_KEYS, "speed")}
     try:
+        robot = None
+        if params.get("robot") is not None:
+            try:
+                robot = load_robot(os.path.join(base, params["robot"]))
+            except ValueError as exc:
+                raise InputError(f"robot: {exc}") from None
+            settings["robot"] = robot.params
+            if robot.torque_limit_given and "torque_limit" not in params:
+                settings["torque_limit"] = robot.torque_limit
+        if params.get("scenario_set") is None:
+            names = params["scenarios"].split("+") if params.get("scenarios") else []
+            scenarios = [
+                SCENARIOS[n].with_options(plant=robot.params, realism=robot.realism)
+                if robot is not None and n in SCENARIOS
+                else n
+                for n in names
+            ]
+            if params.get("path") is not None:
+                scenarios.append(
+                    load_path_scenario(
+                        os.path.join(base, params["path"]),
+                        params.get("speed"),
+                        None,
+                        robot,
+                        settings.get("dt", 1e-3),
+                    )
+                )
+            settings["scenarios"] = tuple(scenarios)
+        elif params.get("path") is not None:
+            raise InputError("path and scenario_set exclude each other; give one")
         return SearchConfig(**settings)
-    except SettingError as exc:
-        label = ", ".join(f"{k} {v}" for k, v in params.items())
+    except (SettingError, InputError) as exc:
         raise InputError(f"cell ({label}): {exc}") from None
 
 
-def expand(spec: dict) -> list[Cell]:
-    """Every cell of a parsed spec, checked; InputError naming the first bad key or value."""
+def expand(spec: dict, base: str | os.PathLike = ".") -> list[Cell]:
+    """Every cell of a parsed spec, checked; InputError naming the first bad key or value. Files
+    (``robot``, ``path``) are relative to the folder ``base``."""
     unknown = sorted(set(spec) - set(AXES))
     if unknown:
         raise InputError(f"unknown key {unknown[0]!r}; allowed: {', '.join(AXES)}")
@@ -150,10 +192,16 @@ def expand(spec: dict) -> list[Cell]:
     for key, (_, default) in AXES.items():
         if key in spec:
             axes[key] = _axis(key, spec[key])
+        elif key == "scenarios" and "path" in spec:
+            continue  # a path alone is the cell's one scenario
+        elif key == "torque_limit" and "robot" in spec:
+            continue  # the robot file's limit, else the search's default
         elif default is not None and (robust or key not in ROBUST_KEYS):
             axes[key] = _axis(key, default)
+    if "speed" in spec and "path" not in spec:
+        raise InputError("speed goes with path")
     if robust:
-        del axes["scenarios"]
+        axes.pop("scenarios", None)
     n = 1
     for values in axes.values():
         n *= len(values)
@@ -162,7 +210,7 @@ def expand(spec: dict) -> list[Cell]:
     cells = []
     for combo in itertools.product(*axes.values()):
         params = dict(zip(axes, combo, strict=True))
-        cells.append(Cell(params, cell_config(params)))
+        cells.append(Cell(params, cell_config(params, base)))
     return cells
 
 
@@ -184,6 +232,6 @@ def load_spec(path: str | os.PathLike) -> list[Cell]:
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{shown!r}: not valid TOML ({exc})") from None
     try:
-        return expand(spec)
+        return expand(spec, os.path.dirname(os.path.abspath(path)))
     except InputError as exc:
         raise InputError(f"{shown!r}: {exc}") from None

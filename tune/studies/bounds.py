@@ -20,8 +20,10 @@ from pathlib import Path
 import numpy as np
 
 import wmr_gym
+from wmr_gym import Scenario
 from wmr_gym.atomic import write_atomic_bytes
 from wmr_gym.background import call as call_in_child
+from wmr_gym.scenario_records import scenario_record
 
 from ..errors import InputError
 from ..files.writers import write_csv, write_json
@@ -49,12 +51,31 @@ def settings() -> dict:
     }
 
 
+def task_tag(scenario: str | Scenario) -> str:
+    """The part of a cache file's name that tells a scenario of one's own (another robot, a
+    path of one's own) from the built-in one of its name: empty for a built-in scenario, else
+    ``-task`` and a digest of its record (:mod:`wmr_gym.scenario_records`)."""
+    record = scenario_record(scenario)
+    if isinstance(record, str):
+        return ""
+    text = json.dumps(record, sort_keys=True)
+    return "-task" + hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
+def _name(scenario: str | Scenario) -> str:
+    return scenario if isinstance(scenario, str) else scenario.name
+
+
 def cache_path(
-    scenario: str, torque_limit: float, folder: Path = CACHE, window: float | None = None
+    scenario: str | Scenario,
+    torque_limit: float,
+    folder: Path = CACHE,
+    window: float | None = None,
 ) -> Path:
-    """The cache file of (scenario, limit), or of a bound over a given cost ``window`` [s]."""
+    """The cache file of (scenario, limit), or of a bound over a given cost ``window`` [s]; a
+    scenario of one's own is cached apart from the built-in one of its name (:func:`task_tag`)."""
     given = "" if window is None else f"-window{window:g}s"
-    return folder / f"{scenario}-{torque_limit:g}Nm{given}.json"
+    return folder / f"{_name(scenario)}{task_tag(scenario)}-{torque_limit:g}Nm{given}.json"
 
 
 def torques_path(json_path: Path) -> Path:
@@ -69,7 +90,7 @@ def torques_archive(results: dict) -> bytes:
     return buffer.getvalue()
 
 
-def cached(scenario: str, torque_limit: float, folder: Path = CACHE) -> dict | None:
+def cached(scenario: str | Scenario, torque_limit: float, folder: Path = CACHE) -> dict | None:
     """The cached document of (scenario, limit) if it exists, is valid and was computed with
     today's :func:`settings`, else None. Needs no CasADi."""
     path = cache_path(scenario, torque_limit, folder)
@@ -97,24 +118,25 @@ def require_casadi() -> None:
 @dataclass(frozen=True)
 class Solved:
     """The three bounds of (scenario, limit): the cache document, the solver's records by kind,
-    and the archive of their torque sequences (whose digest the document names)."""
+    the archive of their torque sequences (whose digest the document names) and the scenario."""
 
     doc: dict
     results: dict
     archive: bytes
+    scenario: str | Scenario
 
 
-def solve(scenario: str, torque_limit: float, window: float | None = None) -> Solved:
+def solve(scenario: str | Scenario, torque_limit: float, window: float | None = None) -> Solved:
     """The three bounds of (scenario, limit), solved in a child process (so that Ctrl-C stops
     even a long IPOPT call at once); InputError if a solve fails."""
     try:
         results = call_in_child(compute, scenario, torque_limit, window)
     except (RuntimeError, ValueError) as exc:
-        raise InputError(f"bound on {scenario}: {exc}") from None
+        raise InputError(f"bound on {_name(scenario)}: {exc}") from None
     archive = torques_archive(results)
     doc = document(scenario, torque_limit, results)
     doc["torques_sha256"] = hashlib.sha256(archive).hexdigest()
-    return Solved(doc, results, archive)
+    return Solved(doc, results, archive, scenario)
 
 
 def store(solved: Solved, window: float | None = None, out: Path | None = None) -> None:
@@ -125,33 +147,36 @@ def store(solved: Solved, window: float | None = None, out: Path | None = None) 
     if out is not None:
         for kind, b in results.items():
             write_csv(out / f"{kind}.csv", ("t", "tau_r", "tau_l"), _csv_rows(b.torques))
-        plot_bound(out / "bound.png", doc["scenario"], doc["torque_limit"], results["minimum_cost"])
-    cache = cache_path(doc["scenario"], doc["torque_limit"], window=window)
+        plot_bound(out / "bound.png", solved.scenario, doc["torque_limit"], results["minimum_cost"])
+    cache = cache_path(solved.scenario, doc["torque_limit"], window=window)
     write_atomic_bytes(torques_path(cache), solved.archive)
     write_json(cache, doc)
 
 
-def compute(scenario: str, torque_limit: float, window: float | None = None) -> dict:
+def compute(scenario: str | Scenario, torque_limit: float, window: float | None = None) -> dict:
     """The three bounds of (scenario, limit), by kind: the cost (over ``window`` [s], None for
     the default rule) first, whose kernel replay starts both time problems (a far better start
     than a closed loop)."""
     from wmr_gym import bounds
 
+    task = wmr_gym.get_scenario(scenario)
+
     # the 2N check beside the window-doubling one where there are two cores for them
     parallel = (os.cpu_count() or 1) >= 2
-    cost = bounds.minimum_cost(scenario, torque_limit, window=window, parallel=parallel)
+    cost = bounds.minimum_cost(task, torque_limit, window=window, parallel=parallel)
     start = cost.residual.trajectory
     return {
-        "minimum_time_band": bounds.minimum_time(scenario, torque_limit, guess=start),
-        "minimum_time_exact": bounds.minimum_time(scenario, torque_limit, exact=True, guess=start),
+        "minimum_time_band": bounds.minimum_time(task, torque_limit, guess=start),
+        "minimum_time_exact": bounds.minimum_time(task, torque_limit, exact=True, guess=start),
         "minimum_cost": cost,
     }
 
 
-def document(scenario: str, torque_limit: float, results: dict) -> dict:
-    """The ``--json`` document (and cache entry) of three bounds."""
+def document(scenario: str | Scenario, torque_limit: float, results: dict) -> dict:
+    """The ``--json`` document (and cache entry) of three bounds; a scenario of one's own is
+    recorded as data (``task``)."""
     doc = {
-        "scenario": scenario,
+        "scenario": _name(scenario),
         "torque_limit": torque_limit,
         **{kind: results[kind].value for kind in KINDS},
         "window": results["minimum_cost"].window,
@@ -161,8 +186,12 @@ def document(scenario: str, torque_limit: float, results: dict) -> dict:
         "seconds": {kind: results[kind].seconds for kind in KINDS},
         "settings": settings(),
     }
+    if task_tag(scenario):
+        doc["task"] = scenario_record(scenario)
     if not _finite(doc):
-        raise InputError(f"bound on {scenario}: a non-finite number in the result; nothing written")
+        raise InputError(
+            f"bound on {_name(scenario)}: a non-finite number in the result; nothing written"
+        )
     return doc
 
 
@@ -181,7 +210,7 @@ def _csv_rows(torques: np.ndarray) -> list:
     return [*rows, [float(torques[-1, 0]), "", ""]]
 
 
-def plot_bound(path: Path, scenario: str, torque_limit: float, bound) -> None:
+def plot_bound(path: Path, scenario: str | Scenario, torque_limit: float, bound) -> None:
     """The minimum-cost trajectory beside the tuned (:data:`~wmr_gym.bounds.GUESS_GAINS`) and the
     paper's backstepping gains over the bound's window: path and position error."""
     from wmr_gym import bounds
@@ -210,6 +239,6 @@ def plot_bound(path: Path, scenario: str, torque_limit: float, bound) -> None:
     b.set_ylabel("position error e_p [m]")
     b.set_yscale("symlog", linthresh=1e-3)
     b.grid(True, alpha=0.3)
-    fig.suptitle(f"{scenario}, {torque_limit:g} N m: minimum cost over {bound.window:g} s")
+    fig.suptitle(f"{sc.name}, {torque_limit:g} N m: minimum cost over {bound.window:g} s")
     fig.tight_layout()
     save_figure(fig, path)

@@ -38,12 +38,33 @@ class Gains:
         return np.array([cls.BOUNDS[n] for n in cls.names()], dtype=float)
 
     @classmethod
-    def denormalize(cls, x: Any) -> np.ndarray:
-        """Gains from normalised coordinates x in [-1, 1]^k (shape (..., k)), log-uniform over
-        ``BOUNDS``: -1 gives the low bound, +1 the high one. Values outside [-1, 1] are clipped.
-        The tuner searches, and the gains environment acts, in these coordinates."""
-        x = np.clip(np.asarray(x, dtype=float), -1.0, 1.0)
+    def box(cls, overrides: dict[str, tuple[float, float]] | None = None) -> np.ndarray:
+        """(k, 2) [low, high] per gain: ``BOUNDS`` with some gains' boxes replaced by
+        ``overrides`` ``{name: (low, high)}``, 0 < low < high, both finite."""
         b = cls.bounds()
+        for name, pair in (overrides or {}).items():
+            if name not in cls.names():
+                raise ValueError(
+                    f"unknown {cls.controller} gain {name!r} in bounds; allowed: "
+                    f"{', '.join(cls.names())}"
+                )
+            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
+                raise ValueError(f"bounds of {name} must be (low, high), got {pair!r}")
+            low = finite(f"low bound of {name}", real_number(f"low bound of {name}", pair[0]))
+            high = finite(f"high bound of {name}", real_number(f"high bound of {name}", pair[1]))
+            if not 0 < low < high:
+                raise ValueError(f"bounds of {name} must have 0 < low < high, got {low!r}:{high!r}")
+            b[cls.names().index(name)] = (low, high)
+        return b
+
+    @classmethod
+    def denormalize(cls, x: Any, box: np.ndarray | None = None) -> np.ndarray:
+        """Gains from normalised coordinates x in [-1, 1]^k (shape (..., k)), log-uniform over
+        ``box`` (default ``BOUNDS``, see :meth:`box`): -1 gives the low bound, +1 the high one.
+        Values outside [-1, 1] are clipped. The tuner searches, and the gains environment acts,
+        in these coordinates."""
+        x = np.clip(np.asarray(x, dtype=float), -1.0, 1.0)
+        b = cls.bounds() if box is None else box
         if x.shape[-1] != b.shape[0]:
             raise ValueError(
                 f"{cls.controller} has {b.shape[0]} gains, got {x.shape[-1]} coordinates"
@@ -52,13 +73,13 @@ class Gains:
         return np.exp(log_lo + 0.5 * (x + 1.0) * (log_hi - log_lo))
 
     @classmethod
-    def normalize(cls, gains: Any) -> np.ndarray:
+    def normalize(cls, gains: Any, box: np.ndarray | None = None) -> np.ndarray:
         """Inverse of :meth:`denormalize` for positive gains (shape (..., k)); gains outside the box
         map outside [-1, 1]."""
         g = np.asarray(gains, dtype=float)
         if np.any(g <= 0):
             raise ValueError(f"only positive gains have normalised coordinates, got {g}")
-        b = cls.bounds()
+        b = cls.bounds() if box is None else box
         log_lo, log_hi = np.log(b[:, 0]), np.log(b[:, 1])
         return 2.0 * (np.log(g) - log_lo) / (log_hi - log_lo) - 1.0
 

@@ -10,10 +10,17 @@ Cost: ``CostWeights.running`` of the kernel's accumulated ITAE and energy, cappe
 ``CostWeights.cap``, is the cost so far; each step's reward is minus its increase, and a step that
 ends the episode by divergence or loss brings the return to ``-CostWeights.diverged_penalty``. So
 an episode's undiscounted return is ``-cost_from_metrics(info["metrics"])``.
+
+Robot: ``robot`` (a robot file's path, a :class:`~wmr_gym.params.RobotParams` or a
+:class:`~wmr_gym.robot_file.Robot`) replaces the plant of every scenario the batch runs (named,
+given, or drawn from a scenario set); a robot file's torque limit replaces the mode's default,
+and its realism options become each scenario's (:func:`with_robot`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,9 +31,12 @@ from .. import kernel
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..jit import bind
+from ..params import RobotParams
+from ..realism import Realism
+from ..robot_file import Robot, load_robot
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, check_posture, get_scenario
-from ..simulation import build_batch, validate_dt, validate_torque_limit
+from ..simulation import PAPER_TORQUE_LIMIT, build_batch, validate_dt, validate_torque_limit
 from ..validation import finite_vector, one_of, positive, whole_steps
 from .observation import (
     FLAG,
@@ -41,7 +51,9 @@ from .observation import (
 )
 
 MODES = ("torque", "backstepping", "pid")
-DEFAULT_TORQUE_LIMIT = 1.0  # N m per wheel, torque mode
+# N m per wheel, torque mode: the paper's 0.3 N m (its PID torque peak), the limit the tuner,
+# the bounds and the learned baselines are scored at, so that an env scores the same robot.
+DEFAULT_TORQUE_LIMIT = PAPER_TORQUE_LIMIT
 DEFAULT_CONTROL_PERIOD = 0.01  # s, torque mode
 DEFAULT_DECISION_PERIOD = 0.1  # s, gains mode
 DEFAULT_MAX_POSITION_ERROR = 50.0  # m
@@ -59,6 +71,7 @@ class EnvConfig:
     max_position_error: float
     posture_noise: np.ndarray
     weights: CostWeights
+    robot: Robot | None = None
 
     @property
     def gains_mode(self) -> bool:
@@ -88,25 +101,36 @@ def make_config(
     max_position_error: float,
     initial_posture_noise: Sequence[float] | None,
     cost_weights: CostWeights | None,
+    robot: Any = None,
 ) -> EnvConfig:
-    """Check the constructor arguments, naming the bad one; fill in the mode's defaults."""
+    """Check the constructor arguments, naming the bad one; fill in the mode's defaults (a
+    robot file's torque limit, if it gives one, before the mode's)."""
     one_of("controller", controller, MODES)
     gains_mode = controller != "torque"
     dt = validate_dt(dt)
+    robot = resolve_robot(robot)
+    from_robot = robot is not None and robot.torque_limit_given and _is_default(torque_limit)
+    if from_robot:
+        torque_limit = robot.torque_limit
     if gains_mode:
         if control_period is not None:
             raise ValueError("control_period is for controller='torque'; use decision_period")
         name = "decision_period"
         period = DEFAULT_DECISION_PERIOD if decision_period is None else decision_period
-        limit = None if torque_limit == "default" else torque_limit
+        limit = None if _is_default(torque_limit) else torque_limit
     else:
         if decision_period is not None:
             raise ValueError("decision_period is for the gains mode; use control_period")
         name = "control_period"
         period = DEFAULT_CONTROL_PERIOD if control_period is None else control_period
-        limit = DEFAULT_TORQUE_LIMIT if torque_limit == "default" else torque_limit
+        limit = DEFAULT_TORQUE_LIMIT if _is_default(torque_limit) else torque_limit
         if limit is None:
-            raise ValueError("torque mode needs a finite torque_limit (it scales the action)")
+            why = (
+                f' ({robot.source or "the robot"} sets torque_limit = "none"; pass one)'
+                if from_robot
+                else ""
+            )
+            raise ValueError(f"torque mode needs a finite torque_limit (it scales the action){why}")
     validate_torque_limit(limit)
     period = positive(name, period, "s")
     n_sub = whole_steps(name, period, dt)
@@ -131,7 +155,61 @@ def make_config(
         max_position_error=positive("max_position_error", max_position_error, "m"),
         posture_noise=noise,
         weights=weights,
+        robot=robot,
     )
+
+
+def _is_default(torque_limit: Any) -> bool:
+    return isinstance(torque_limit, str) and torque_limit == "default"
+
+
+def resolve_robot(value: Any) -> Robot | None:
+    """None, a :class:`Robot` record, a RobotParams (a record with no torque limit and no
+    realism options), a robot file's path (:func:`~wmr_gym.robot_file.load_robot`) or a
+    :meth:`Robot.to_dict` record."""
+    if value is None or isinstance(value, Robot):
+        return value
+    if isinstance(value, RobotParams):
+        return Robot(value)
+    if isinstance(value, (str, os.PathLike)):
+        return load_robot(value)
+    if isinstance(value, Mapping):  # a Robot's record, as a trained policy's env_kwargs hold it
+        return Robot.from_dict(dict(value))
+    raise ValueError(
+        f"robot must be a robot file's path, a RobotParams, a Robot, a Robot's record (dict) or "
+        f"None, got {value!r}"
+    )
+
+
+def with_robot(scenario: Scenario, robot: Robot | None) -> Scenario:
+    """``scenario`` with ``robot``'s parameters as its plant (a mismatch then scales those) and,
+    if the robot has realism options, those as its realism, keyed by the scenario's noise seed
+    when it has one (a scenario set's variant: each its own draws), else the robot's.
+
+    ValueError if both have realism options: a scenario set that draws imperfections (or a
+    scenario with its own) and a robot file with a ``[realism]`` table exclude each other.
+    """
+    if robot is None:
+        return scenario
+    if not robot.has_realism:
+        return scenario.with_options(plant=robot.params)
+    own = scenario.realism
+    if own == dataclasses.replace(robot.realism, seed=own.seed):  # applied already
+        return scenario.with_options(plant=robot.params)
+    if own != Realism(seed=own.seed):
+        raise ValueError(
+            f"scenario {scenario.name!r} has realism options of its own and robot "
+            f"{robot.source or 'record'} has [realism] options; give one of the two"
+        )
+    realism = dataclasses.replace(robot.realism, seed=own.seed or robot.realism.seed)
+    return scenario.with_options(plant=robot.params, realism=realism)
+
+
+def check_robot_set(robot: Robot | None, scenario_set: ScenarioSet | None) -> None:
+    """ValueError now, not at a later reset, if the set's variants cannot take ``robot``
+    (:func:`with_robot`); every variant of a set has the same kind of imperfections."""
+    if robot is not None and scenario_set is not None:
+        with_robot(scenario_set.variant(0), robot)
 
 
 def start_posture(
@@ -226,8 +304,10 @@ class RobotBatch:
     def set_scenarios(self, scenarios: list[Scenario]) -> None:
         """Rebuild the kernel inputs for these scenarios (one per member, one duration); every
         member must be reset afterwards. Episodes are truncated after ``max_steps`` decisions
-        (None: at the horizon)."""
+        (None: at the horizon). The config's robot, if any, is applied to each
+        (:func:`with_robot`); :attr:`scenarios` holds the results."""
         cfg = self.config
+        scenarios = [with_robot(s, cfg.robot) for s in scenarios]
         size = len(scenarios)
         if cfg.gains_mode:
             gains = np.tile(self.centre_gains, (size, 1))
@@ -297,6 +377,7 @@ class RobotBatch:
         """Give member ``i`` another scenario of the same horizon (a scenario set's variant),
         in place; the member must be reset afterwards."""
         cfg = self.config
+        scenario = with_robot(scenario, cfg.robot)
         one = build_batch(
             [scenario],
             cfg.controller,

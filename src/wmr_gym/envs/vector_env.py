@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -15,7 +16,8 @@ from .. import kernel
 from ..cost import CostWeights
 from ..kernel import POSITION, POSTURE
 from ..metrics import metrics_to_dict
-from ..params import COEF
+from ..params import COEF, RobotParams
+from ..robot_file import Robot
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario
 from ..validation import integer
@@ -24,6 +26,7 @@ from .core import (
     RobotBatch,
     check_render_mode,
     check_reset_options,
+    check_robot_set,
     draw_variant,
     make_config,
     resolve_scenario_set,
@@ -87,6 +90,7 @@ class WMRVectorEnv(VectorEnv):
         render_mode: str | None = None,
         parallel: bool | None = None,
         scenario_set: str | ScenarioSet | None = None,
+        robot: str | os.PathLike[str] | RobotParams | Robot | None = None,
     ):
         integer("num_envs", num_envs, 1, kernel.MAX_MEMBERS)
         if max_episode_steps is not None:
@@ -101,6 +105,7 @@ class WMRVectorEnv(VectorEnv):
             max_position_error,
             initial_posture_noise,
             cost_weights,
+            robot,
         )
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -117,6 +122,7 @@ class WMRVectorEnv(VectorEnv):
             parallel = self.num_envs >= PARALLEL_MIN_ENVS
         self.parallel = bool(parallel)
         self.scenario_set = resolve_scenario_set(scenario_set)
+        check_robot_set(self.config.robot, self.scenario_set)
         self._robots = RobotBatch(
             self.config,
             self.scenarios,
@@ -125,6 +131,7 @@ class WMRVectorEnv(VectorEnv):
             max_delay=0 if self.scenario_set is None else self.scenario_set.max_delay,
             imperfect=self.scenario_set is not None,
         )
+        self.scenarios = self._robots.scenarios  # with the robot's plant
         self._rngs: list[np.random.Generator] | None = None
         self._action_shape = (self.num_envs, k)
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)  # members to restart
@@ -182,6 +189,7 @@ class WMRVectorEnv(VectorEnv):
         options = check_reset_options(options)
         if "scenario_set" in options:
             self.scenario_set = resolve_scenario_set(options["scenario_set"])
+            check_robot_set(self.config.robot, self.scenario_set)
         if "scenario" in options:
             self.scenario_set = None  # explicit scenarios replace the set
             scenarios = resolve_scenarios(options["scenario"], self.num_envs)
@@ -210,7 +218,7 @@ class WMRVectorEnv(VectorEnv):
         r = self._robots
         if scenarios is not self.scenarios:
             r.set_scenarios(scenarios)
-            self.scenarios = scenarios
+            self.scenarios = r.scenarios
             self._paths = {}
         r.reset_members(slice(None), postures)
         r.observe()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -12,7 +13,8 @@ from gymnasium import logger, spaces
 from ..cost import CostWeights
 from ..kernel import POSITION
 from ..metrics import metrics_to_dict
-from ..params import COEF
+from ..params import COEF, RobotParams
+from ..robot_file import Robot
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, get_scenario
 from .core import (
@@ -20,6 +22,7 @@ from .core import (
     RobotBatch,
     check_render_mode,
     check_reset_options,
+    check_robot_set,
     draw_variant,
     make_config,
     resolve_scenario_set,
@@ -142,8 +145,16 @@ class WMREnv(gym.Env):
     * ``scenario``: a name in ``wmr_gym.SCENARIOS`` or a ``wmr_gym.Scenario``
       (default ``"paper-origin"``).
     * ``torque_limit``: per-wheel saturation [N m]. Torque mode: the action's scale, default
-      1.0 N m (between the paper's PID peak of 0.3 N m and backstepping's about 1.4 N m on
-      paper-origin). Gains mode: default None, no saturation, as in ``simulate``.
+      0.3 N m (``DEFAULT_TORQUE_LIMIT``: the paper's PID torque peak, the limit the tuner and
+      the learned baselines are scored at). Gains mode: default None, no saturation, as in
+      ``simulate``. Either mode: a robot file's ``torque_limit``, if it has one, replaces the
+      default (an explicit argument wins).
+    * ``robot``: the robot, default None (each scenario's own plant, the paper's robot for the
+      built-in ones): a TOML robot file's path (``wmr_gym.robot_file.load_robot``), a
+      ``wmr_gym.RobotParams`` or a ``wmr_gym.robot_file.Robot``. Its parameters become the plant
+      (the controllers' model and, up to a scenario set's mismatch, the simulated robot) of every
+      scenario and scenario-set variant; a file's ``[realism]`` options become their realism
+      (which excludes a set that draws imperfections: only ``"nominal"`` takes them).
     * ``control_period``: torque mode's decision period [s], default 0.01.
     * ``decision_period``: gains mode's decision period [s], default 0.1.
     * ``dt``: physics and control-law step [s], default 1e-3; the periods and the scenario's
@@ -180,6 +191,7 @@ class WMREnv(gym.Env):
         cost_weights: CostWeights | None = None,
         render_mode: str | None = None,
         scenario_set: str | ScenarioSet | None = None,
+        robot: str | os.PathLike[str] | RobotParams | Robot | None = None,
     ):
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.scenario_set = resolve_scenario_set(scenario_set)
@@ -192,7 +204,9 @@ class WMREnv(gym.Env):
             max_position_error,
             initial_posture_noise,
             cost_weights,
+            robot,
         )
+        check_robot_set(self.config.robot, self.scenario_set)
         self.scenario = get_scenario(scenario)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.config.period))}
@@ -208,6 +222,7 @@ class WMREnv(gym.Env):
             max_delay=max_delay,
             imperfect=self.scenario_set is not None,
         )
+        self.scenario = self._robots.scenarios[0]  # with the robot's plant
         self._action_shape = (k,)
         self._ended = True
         self._renderer = None
@@ -243,6 +258,7 @@ class WMREnv(gym.Env):
         options = check_reset_options(options)
         if "scenario_set" in options:
             self.scenario_set = resolve_scenario_set(options["scenario_set"])
+            check_robot_set(self.config.robot, self.scenario_set)
         if "scenario" in options:
             self.scenario_set = None  # an explicit scenario replaces the set
             scenario = get_scenario(options["scenario"])
@@ -256,7 +272,7 @@ class WMREnv(gym.Env):
         r = self._robots
         if scenario is not self.scenario:
             r.set_scenarios([scenario])
-            self.scenario = scenario
+            self.scenario = r.scenarios[0]
             self._path = None
         r.reset_members(0, posture)
         r.observe()

@@ -10,6 +10,7 @@ import math
 import os
 
 import wmr_gym
+from wmr_gym.robot_file import Robot
 
 from ...errors import InputError
 from ...files.probe import probe_file
@@ -17,12 +18,28 @@ from ...files.writers import write_csv
 from ...rl import require_rl_extra
 from ...rl.policy import load_policy
 from ..printing import print_result
+from ..task import add_path_options, path_scenario, robot_of
+
+DECISION_GRID = 0.1  # s: a multiple of both modes' decision periods
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="score a trained policy on one scenario")
     p.add_argument("model", metavar="MODEL.zip", help="a model.zip written by 'rl train'")
-    p.add_argument("--scenario", default="paper-origin", choices=list(wmr_gym.SCENARIOS))
+    p.add_argument(
+        "--scenario",
+        default=None,
+        choices=list(wmr_gym.SCENARIOS),
+        help="a built-in scenario (default paper-origin, unless --path)",
+    )
+    add_path_options(p)
+    p.add_argument(
+        "--robot",
+        default=None,
+        metavar="FILE.toml",
+        help="run the policy on this robot (default: the robot it was trained on); the torque "
+        "limit stays the policy's",
+    )
     p.add_argument("--save-trajectory", metavar="FILE.csv", help="write one row per decision")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -32,37 +49,49 @@ def run(args: argparse.Namespace) -> int:
     require_rl_extra()
     if args.save_trajectory is not None:
         probe_file("--save-trajectory", args.save_trajectory)
+    robot = robot_of(args)
+    # a path's horizon in whole decisions of either mode (10 ms torques, 0.1 s gains)
+    scenario = path_scenario(args, robot, DECISION_GRID)
+    if scenario is not None and args.scenario is not None:
+        raise InputError("--scenario and --path exclude each other; give one")
+    scenario = scenario or args.scenario or "paper-origin"
+    name = scenario if isinstance(scenario, str) else scenario.name
     policy, doc = load_policy(args.model)
     from wmr_gym.policies import run_policy
 
+    env_kwargs = dict(doc["eval_kwargs"])
+    if robot is not None:
+        env_kwargs["robot"] = Robot(robot.params, realism=robot.realism, source=robot.source)
     result = run_policy(
         policy,
-        args.scenario,
+        scenario,
         doc["controller"],
         record=args.save_trajectory is not None,
-        **doc["eval_kwargs"],
+        **env_kwargs,
     )
     metrics = result.metrics
     bad = [name for name, value in metrics.items() if not math.isfinite(float(value))]
     if bad:
-        raise InputError(
-            f"the policy's metrics on {args.scenario} are not finite: {', '.join(bad)}"
-        )
+        raise InputError(f"the policy's metrics on {name} are not finite: {', '.join(bad)}")
     if args.save_trajectory is not None:
         write_csv(args.save_trajectory, result.columns, result.trajectory.tolist())
-    settings = ", ".join(f"{k} = {v}" for k, v in doc["eval_kwargs"].items())
+    settings = ", ".join(f"{k} = {v}" for k, v in doc["eval_kwargs"].items() if k != "robot")
+    shown = (
+        robot.source
+        if robot is not None
+        else ("its training robot" if "robot" in doc["eval_kwargs"] else "the paper's robot")
+    )
+    settings += f", robot = {shown}"
     print_result(
         {
             "model": os.fspath(args.model),
             "algo": doc["algo"],
             "env": doc["env"],
             "controller": doc["controller"],
-            "scenario": args.scenario,
+            "scenario": name,
         },
         metrics,
         args.json,
-        [
-            f"{doc['algo']} policy ({doc['env']} mode, {doc['controller']}) on {args.scenario} ({settings})"
-        ],
+        [f"{doc['algo']} policy ({doc['env']} mode, {doc['controller']}) on {name} ({settings})"],
     )
     return 0

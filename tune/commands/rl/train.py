@@ -30,6 +30,7 @@ from ...interrupts import deferred
 from ...rl import config, require_rl_extra
 from ...rl.outputs import OUTPUTS, VALIDATION_FILE, write_outputs
 from ...rl.schedule import check_fits, load_schedule
+from .. import task
 from ..args import int_in, seed_arg
 
 MAX_TIMESTEPS = 100_000_000
@@ -96,6 +97,7 @@ def add_parser(sub) -> None:
         help="--algo ppo --env gains: first clone this error schedule (python -m tune rl "
         "schedule, around the same --centre-gains) into the policy",
     )
+    task.add_robot_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -118,6 +120,17 @@ def run(args: argparse.Namespace) -> int:
             FixedGains(centre)  # the centre must be a gains-mode action
         except ValueError as exc:
             raise InputError(f"--centre-gains: {exc}") from None
+    robot = task.robot_of(args)
+    if robot is not None and robot.has_realism:
+        raise InputError(
+            f"--robot {args.robot!r} has a [realism] table; the training set draws its own "
+            "imperfections, so give a robot file without one"
+        )
+    if robot is not None and args.env == "torque" and robot.torque_limit_or(0.3) is None:
+        raise InputError(
+            f'--robot {args.robot!r} has torque_limit = "none"; torque mode scales its actions '
+            "by a finite limit"
+        )
     schedule = None
     if args.warm_start is not None:
         schedule = _warm_start_schedule(args.warm_start, args.algo, args.env, controller, centre)
@@ -139,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
             eval_every=args.eval_every,
             validation_variants=args.validation_variants,
             warm_start=schedule,
+            robot=robot,
         )
         with deferred():
             write_outputs(out, result)

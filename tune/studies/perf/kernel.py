@@ -39,7 +39,29 @@ def measure_kernel(repeats: int = 5) -> dict:
         lambda: wmr_gym.simulate(scenario, "backstepping", "paper"), repeats
     )
     out["simulate_steps"] = steps
+    out["controller_call_us"] = {
+        c: controller_call_s(c, repeats) * 1e6 for c in ("backstepping", "pid")
+    }
     return out
+
+
+CALLS = 1000  # Controller.torques calls per timed repeat
+
+
+def controller_call_s(controller: str, repeats: int) -> float:
+    """Wall time [s] of one :meth:`wmr_gym.Controller.torques` call from Python (the best of
+    ``repeats`` runs of ``CALLS`` calls along a paper-origin trajectory's states)."""
+    traj = wmr_gym.simulate("paper-origin", controller, torque_limit=0.3)
+    rows = [tuple(float(v) for v in r[:6]) for r in traj.data[:CALLS]]
+    c = wmr_gym.Controller(controller, dt=traj.dt)
+    c.torques(*rows[0])  # compiled
+
+    def calls() -> None:
+        c.reset()
+        for row in rows:
+            c.torques(*row)
+
+    return best_time(calls, repeats) / len(rows)
 
 
 def format_kernel(result: dict) -> list[str]:
@@ -51,4 +73,6 @@ def format_kernel(result: dict) -> list[str]:
         f"simulate paper-origin ({result['simulate_steps']} steps, trajectory kept): "
         f"{result['simulate_paper_origin_s'] * 1e3:.2f} ms"
     )
+    calls = ", ".join(f"{c} {us:.1f} us" for c, us in result["controller_call_us"].items())
+    lines.append(f"wmr_gym.Controller.torques, one call from Python: {calls}")
     return lines
