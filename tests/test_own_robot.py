@@ -81,7 +81,7 @@ def test_a_bad_robot_file_is_one_line_naming_the_key(files, capsys, robot, fragm
         ("t,x,y\n0,0,0\n1,1,0\n1,2,0\n2,3,0\n", "line 4, t = 1.0 s does not increase"),
         ("x,y\n0,0\n1,1\n1,1\n2,2\n", "line 4 repeats the point"),
         ("a,b\n0,0\n1,1\n2,2\n", "the header must be x,y or t,x,y"),
-        ("x,y\n0,0\n1,0\n0,0.001\n", "waypoint 1"),  # a cusp: the path turns back on itself
+        ("x,y\n0,0\n1,0\n0,0.001\n", "waypoint 1 (line 3)"),  # a cusp: it turns back
     ],
 )
 def test_a_bad_path_file_is_one_line_naming_its_row(files, capsys, csv, fragment):

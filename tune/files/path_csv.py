@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,6 +103,15 @@ def load_path_csv(path: str | os.PathLike) -> PathFile:
     return PathFile(os.fspath(path), t, xy, lines)
 
 
+def _with_line(message: str, data: PathFile) -> str:
+    """A fit's message naming a waypoint or sample by index, with that row's line of the file."""
+    found = re.search(r"\b(waypoint|sample) (\d+)\b", message)
+    if found is None:
+        return message
+    line = data.line_of(int(found.group(2)))
+    return message[: found.end()] + f" (line {line})" + message[found.end() :]
+
+
 def load_path_scenario(
     path: str | os.PathLike,
     speed: float | None,
@@ -130,7 +140,7 @@ def load_path_scenario(
                 )
             reference = PathReference.from_samples(data.t, data.xy[:, 0], data.xy[:, 1])
     except ValueError as exc:
-        raise InputError(f"{shown}: {exc}") from None
+        raise InputError(f"{shown}: {_with_line(str(exc), data)}") from None
     if start is None:
         x_r, y_r, theta_r = reference(0.0)[:3]
         start = (float(x_r), float(y_r), float(theta_r))
