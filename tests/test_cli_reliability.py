@@ -421,8 +421,7 @@ def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent
             proc.kill()
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
-    assert stderr.strip().splitlines()[-1] in ("interrupted", "resume with the same options "
-                                               "and --resume"), stderr  # fmt: skip
+    assert stderr.strip().splitlines()[-1] == "interrupted", stderr  # always the last line
     present = outputs_complete_or_absent(out, args)
     if moment == "imports":
         assert present == []

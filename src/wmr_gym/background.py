@@ -16,6 +16,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -69,10 +70,15 @@ class Background:
         self._process.start()
         child.close()
 
-    def result(self) -> Any:
+    def result(self, timeout: float | None = None) -> Any:
+        """The child's result; TimeoutError (the child killed) if it has none after ``timeout``
+        seconds (None: wait as long as it takes)."""
         answered = False
+        deadline = None if timeout is None else time.monotonic() + timeout
         try:
             while not self._conn.poll(POLL):
+                if deadline is not None and time.monotonic() > deadline:
+                    raise TimeoutError(f"no result within {timeout:g} s")
                 if not self._process.is_alive() and not self._conn.poll(0):
                     raise RuntimeError(
                         f"the child process ended with exit code {self._process.exitcode}"

@@ -62,10 +62,32 @@ class CostWeights:
         )
 
 
+# The metrics the cost is made of.
+COST_METRICS = ("itae_position", "itae_heading", "energy", "diverged")
+
+
+def check_metrics(metrics: object) -> Mapping[str, np.ndarray]:
+    """``metrics`` if it is a mapping holding every metric of :data:`COST_METRICS`; TypeError if
+    it is not a mapping (an array of metric rows has no names to take the terms by), ValueError
+    naming a missing metric."""
+    if not isinstance(metrics, Mapping):
+        raise TypeError(
+            "metrics must be a mapping of metric name to array (as rollout and simulate return), "
+            f"got {type(metrics).__name__}"
+        )
+    missing = [name for name in COST_METRICS if name not in metrics]
+    if missing:
+        raise ValueError(
+            f"metrics lack {', '.join(missing)}; the cost needs {', '.join(COST_METRICS)}"
+        )
+    return metrics
+
+
 def cost_from_metrics(
     metrics: Mapping[str, np.ndarray], weights: CostWeights | None = None
 ) -> np.ndarray:
     """Per-run cost from a metrics mapping (as returned by ``rollout``); any shape broadcasts."""
+    check_metrics(metrics)
     w = weights or CostWeights()
     raw = w.running(
         np.asarray(metrics["itae_position"]),
@@ -74,6 +96,15 @@ def cost_from_metrics(
     )
     capped = np.minimum(raw, w.cap)
     return np.where(np.asarray(metrics["diverged"], dtype=bool), w.diverged_penalty, capped)
+
+
+def _scenario_costs(metrics: Mapping[str, np.ndarray], weights: CostWeights) -> np.ndarray:
+    """The per-run costs of metrics over scenarios: arrays of at least one axis, since the
+    aggregates reduce over the scenario axis."""
+    per_run = cost_from_metrics(metrics, weights)
+    if per_run.ndim == 0:
+        raise ValueError("metrics must be arrays over the scenarios (shape (..., S)), got scalars")
+    return per_run
 
 
 def mean_cost(
@@ -86,7 +117,7 @@ def mean_cost(
     than any candidate that never diverges, whatever S, and the penalty itself when S = 1.
     """
     w = weights or CostWeights()
-    per_run = cost_from_metrics(metrics, w)
+    per_run = _scenario_costs(metrics, w)
     fraction = np.asarray(metrics["diverged"], dtype=bool).mean(axis=axis)
     return np.where(
         fraction > 0, w.cap + (w.diverged_penalty - w.cap) * fraction, per_run.mean(axis=axis)
@@ -119,7 +150,7 @@ def risk_cost(
     if alpha == 1.0:
         return mean_cost(metrics, weights)
     w = weights or CostWeights()
-    per_run = cost_from_metrics(metrics, w)
+    per_run = _scenario_costs(metrics, w)
     worst = max(1, math.ceil(alpha * per_run.shape[-1]))
     tail = np.sort(per_run, axis=-1)[..., -worst:].mean(axis=-1)
     fraction = np.asarray(metrics["diverged"], dtype=bool).mean(axis=-1)

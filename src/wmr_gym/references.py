@@ -35,7 +35,7 @@ from .paths import (
     slowest_point,
     waypoint_pieces,
 )
-from .validation import positive
+from .validation import finite, finite_vector, positive
 
 LINE, CIRCLE, FIGURE_EIGHT, SINUSOID, PATH = 0, 1, 2, 3, 4
 REFERENCE_KINDS = {
@@ -279,6 +279,35 @@ def _require_positive(**values: float) -> None:
         positive(name, value)
 
 
+def _require_finite(**values: float) -> None:
+    for name, value in values.items():
+        finite(name, value)
+
+
+def _require_point(**points: tuple[float, float]) -> None:
+    """Each point [m] is 2 finite numbers (a NaN there makes every observation and reward NaN)."""
+    for name, point in points.items():
+        finite_vector(name, point, 2, "numbers (x, y) [m]")
+
+
+def _require_finite_params(reference: Reference) -> None:
+    """The kernel's parameter vector is finite: finite fields can still overflow in it (a rate
+    speed / radius or 2 pi / period of a tiny radius or period)."""
+    vector = reference.params()
+    if not np.all(np.isfinite(vector)):
+        table = {
+            LINE: LINE_PARAM,
+            CIRCLE: CIRCLE_PARAM,
+            FIGURE_EIGHT: FIGURE_EIGHT_PARAM,
+            SINUSOID: SINUSOID_PARAM,
+        }[reference.kind]
+        i = int(np.argmin(np.isfinite(vector)))
+        raise ValueError(
+            f"{type(reference).__name__}'s kernel parameter {table._fields[i]} is "
+            f"{float(vector[i])!r}, not finite: its fields are out of range"
+        )
+
+
 @dataclass(frozen=True)
 class LineReference(Reference):
     """Straight line through ``start`` [m] at ``heading`` [rad], travelled at ``speed`` [m/s].
@@ -292,7 +321,10 @@ class LineReference(Reference):
     kind = LINE
 
     def __post_init__(self) -> None:
+        _require_finite(heading=self.heading)
         _require_positive(speed=self.speed)
+        _require_point(start=self.start)
+        _require_finite_params(self)
 
     def params(self) -> np.ndarray:
         vx, vy = self.speed * math.cos(self.heading), self.speed * math.sin(self.heading)
@@ -311,7 +343,10 @@ class CircleReference(Reference):
     kind = CIRCLE
 
     def __post_init__(self) -> None:
+        _require_finite(speed=self.speed, phase=self.phase)
         _require_positive(radius=self.radius, abs_speed=abs(self.speed))
+        _require_point(center=self.center)
+        _require_finite_params(self)
 
     def params(self) -> np.ndarray:
         rate = self.speed / self.radius
@@ -342,6 +377,8 @@ class FigureEightReference(Reference):
         _require_positive(
             amplitude_x=self.amplitude_x, amplitude_y=self.amplitude_y, period=self.period
         )
+        _require_point(center=self.center)
+        _require_finite_params(self)
 
     def params(self) -> np.ndarray:
         w = 2 * math.pi / self.period
@@ -369,6 +406,8 @@ class SinusoidReference(Reference):
         _require_positive(
             forward_speed=self.forward_speed, amplitude=self.amplitude, period=self.period
         )
+        _require_point(start=self.start)
+        _require_finite_params(self)
 
     def params(self) -> np.ndarray:
         w = 2 * math.pi / self.period

@@ -395,6 +395,35 @@ def rollout(
     )
 
 
+def _real_gain_array(gains: Any) -> np.ndarray:
+    """``gains`` as a float64 array if every entry is a real number; ValueError naming the first
+    that is not. ``np.asarray(..., dtype=float)`` alone would parse strings ("1.5"), drop complex
+    parts with a mere warning and take bools as 0 and 1."""
+    try:
+        array = np.asarray(gains)
+    except ValueError as exc:  # ragged rows
+        raise ValueError(f"gains must be a (P, k) array of real numbers: {exc}") from None
+    if array.dtype.kind not in "iuf":
+        # As objects the entries keep their own types (a float beside a string stays a float), so
+        # the one named is the first bad entry, not the first of an array numpy made all strings.
+        entries = np.asarray(gains, dtype=object).reshape(-1)
+        bad = next((i for i, v in enumerate(entries) if not _is_real(v)), None)
+        if bad is not None:
+            index = np.unravel_index(bad, array.shape)
+            where = f"gains[{', '.join(str(int(i)) for i in index)}]" if index else "gains"
+            raise ValueError(f"{where} must be a real number, got {entries[bad]!r}")
+    try:
+        return array.astype(float)
+    except OverflowError:  # a Python int beyond a float's range
+        raise ValueError("gains must be real numbers within a float's range") from None
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
 def rollout_many(
     scenarios: Sequence[str | Scenario],
     controller: str,
@@ -413,7 +442,7 @@ def rollout_many(
     ``dt`` and ``control_period`` [s] as in :func:`simulate`.
     """
     cls = gains_class(controller)
-    g = np.atleast_2d(np.asarray(gains, dtype=float))
+    g = np.atleast_2d(_real_gain_array(gains))
     if g.ndim != 2 or g.shape[1] != len(cls.names()):
         raise ValueError(
             f"{controller} gains must have shape (P, {len(cls.names())}) in the order "

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 from .. import interrupts
 from ..errors import InputError
+from ..files import probe
 
 # A negative number as an option's value (``--dt -1e-3``, ``--seed -1``, ``--dt -inf``) rather than
 # an option name, so that the value is reported as bad, not as a missing argument.
@@ -68,22 +69,29 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); its exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    probe.forget_created_folders()
     try:
         with interrupts.handlers():
             if not argv:
                 from .main_job import run
 
-                return run()
-            args = build_parser().parse_args(argv)
-            if args.command is None:
-                raise InputError("python -m tune: a command is required")
-            return int(args.func(args) or 0)
+                status = run()
+            else:
+                args = build_parser().parse_args(argv)
+                if args.command is None:
+                    raise InputError("python -m tune: a command is required")
+                status = int(args.func(args) or 0)
+        # a command that stopped on an interrupt after writing what it had ends as every
+        # interrupted command does: the one line, last
+        return interrupts.interrupted() if status == interrupts.INTERRUPTED_STATUS else status
     except InputError as exc:
+        probe.remove_created_folders()
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         return interrupts.stdout_closed()
     except OSError as exc:
+        probe.remove_created_folders()
         print(f"error: {_os_error(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -11,7 +11,7 @@ import json
 import wmr_gym
 
 from ..errors import InputError
-from ..files.probe import probe_folder
+from ..files.probe import probe_file, probe_folder
 from ..search.settings import PAPER_TORQUE_LIMIT
 from ..studies import bounds as bound_cache
 from ..studies.bounds import CACHE, KINDS
@@ -75,12 +75,11 @@ def run(args: argparse.Namespace) -> int:
             horizon_steps_within(args.window, 1e-3, scenario.duration)
         except ValueError as exc:
             raise InputError(f"--window: {exc}") from None
-    out = probe_folder("--out", args.out) if args.out is not None else None
-    probe_folder("the bound cache", CACHE)
+    # a built-in scenario by its name, so that its cache file is the committed one
+    target = args.scenario if bound_cache.task_tag(scenario) == "" else scenario
+    out = _probe_outputs(args, target, limit)
     bound_cache.require_casadi()
-    solved = bound_cache.solve(
-        args.scenario if bound_cache.task_tag(scenario) == "" else scenario, limit, args.window
-    )
+    solved = bound_cache.solve(target, limit, args.window)
     bound_cache.store(solved, args.window, out)
     if args.json:
         print(json.dumps(solved.doc, allow_nan=False))
@@ -89,8 +88,23 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _probe_outputs(args: argparse.Namespace, target, limit: float):
+    """Every file the run writes checked before the solve (a folder or a FIFO where one goes is
+    refused now, not after minutes of IPOPT); the ``--out`` folder, or None."""
+    out = None if args.out is None else probe_folder("--out", args.out)
+    if out is not None:
+        for name in (*(f"{kind}.csv" for kind in KINDS), "bound.png"):
+            probe_file("--out", out / name)
+    probe_folder("the bound cache", CACHE)
+    cache = bound_cache.cache_path(target, limit, window=args.window)
+    for path in (cache, bound_cache.torques_path(cache)):
+        probe_file("the bound cache", path)
+    return out
+
+
 def _text(doc: dict, results: dict) -> str:
-    lines = [f"bounds on {doc['scenario']} at {doc['torque_limit']:g} N m per wheel"]
+    limit = bound_cache.number_tag(doc["torque_limit"])  # 0.3000004 is not shown as 0.3
+    lines = [f"bounds on {doc['scenario']} at {limit} N m per wheel"]
     if "task" in doc:
         plant = doc["task"]["plant"]
         lines[0] += " on the robot " + ", ".join(f"{k} = {v:g}" for k, v in plant.items())

@@ -23,7 +23,7 @@ from wmr_gym.simulation import horizon_steps
 from ..errors import InputError
 from ..files.gains import resolve_gains_arg
 from ..files.path_csv import feedforward_warning
-from ..files.probe import probe_file
+from ..files.probe import probe_file, refuse_same_file
 from . import task
 from .printing import print_result
 
@@ -96,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
     scenario = scenario_of(args, robot, period)
     check_steps(scenario, period, "--dt" if args.control_period is None else "--control-period")
     if args.save_trajectory is not None:
+        inputs = {"--gains": None if args.gains in ("paper", "design") else args.gains}
+        inputs.update({"--robot": args.robot, "--path": args.path})
+        refuse_same_file("--save-trajectory", args.save_trajectory, inputs)
         probe_file("--save-trajectory", args.save_trajectory)
     warning = feedforward_warning(scenario, limit)
     if warning:

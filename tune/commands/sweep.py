@@ -51,14 +51,19 @@ def run(args: argparse.Namespace) -> int:
     if args.out == "":
         raise InputError("--out must not be empty")
     out = Path(args.out) if args.out is not None else Path("results/sweep") / Path(args.spec).stem
-    if not args.resume and finished_cells(out):
-        raise InputError(
-            f"--out {os.fspath(out)!r} holds the {CELLS}/ of an earlier sweep; continue it with "
-            "--resume or choose another folder"
-        )
     probe_folder("--out", out)
-    with folder_lock(out), open_executor(args.executor) as executor:
-        records = run_sweep(cells, executor, out, resume=args.resume, progress=not args.no_progress)
+    # the lock first, then what the folder holds, then the cluster: a second run into the folder
+    # is refused before it has seen the folder as free
+    with folder_lock(out):
+        if not args.resume and finished_cells(out):
+            raise InputError(
+                f"--out {os.fspath(out)!r} holds the {CELLS}/ of an earlier sweep; continue it "
+                "with --resume or choose another folder"
+            )
+        with open_executor(args.executor) as executor:
+            records = run_sweep(
+                cells, executor, out, resume=args.resume, progress=not args.no_progress
+            )
     command = "python -m tune " + shlex.join(sys.argv[1:])
     header, rows = csv_rows(cells, records)
     write_csv(out / "sweep.csv", header, rows)

@@ -29,6 +29,7 @@ from wmr_gym.scenario_sets import SETS
 
 from ..errors import InputError, SettingError
 from ..files.gains import resolve_gains_arg
+from ..files.lock import folder_lock
 from ..files.path_csv import feedforward_warning
 from ..files.probe import probe_folder
 from ..interrupts import INTERRUPTED_STATUS
@@ -271,38 +272,44 @@ def run(args: argparse.Namespace) -> int:
             nominal_gains = resolve_gains_arg(args.nominal_gains, config.controller).to_dict()
         else:
             folders.append(out / "nominal")
-    for folder in folders:
-        if not (args.resume or args.overwrite) and any(
-            (folder / name).exists() for name in (CHECKPOINT, LEGACY_CHECKPOINT)
-        ):
-            raise InputError(
-                f"--out {os.fspath(folder)!r} holds the checkpoint of an earlier search; continue "
-                "it with --resume or discard it with --overwrite"
-            )
     check_executor_available(args.executor)
-    if args.resume:
-        load_checkpoint(out, config)  # refused now, before anything is written
     probe_folder("--out", out)
     progress = not args.no_progress
-    with open_executor(args.executor) as executor:
-        result = run_search(config, out, resume=args.resume, progress=progress, executor=executor)
-        if config.scenario_set is not None and result.status == "complete":
-            scores = robust_held_out(
-                result,
-                out,
-                args.held_out,
-                nominal_gains=nominal_gains,
-                resume=args.resume,
-                progress=progress,
-                executor=executor,
+    # the lock first, then what the folder holds, then the cluster: a second run into --out is
+    # refused before it has seen the folder as free (the search runs under this lock)
+    with folder_lock(out):
+        for folder in folders:
+            if not (args.resume or args.overwrite) and any(
+                (folder / name).exists() for name in (CHECKPOINT, LEGACY_CHECKPOINT)
+            ):
+                raise InputError(
+                    f"--out {os.fspath(folder)!r} holds the checkpoint of an earlier search; "
+                    "continue it with --resume or discard it with --overwrite"
+                )
+        if args.resume:
+            load_checkpoint(out, config)  # refused now, before anything is written
+        with open_executor(args.executor) as executor:
+            result = run_search(
+                config, out, resume=args.resume, progress=progress, executor=executor, lock=False
             )
-            if scores is None:
-                return INTERRUPTED_STATUS
-            if not args.json:
-                print(format_held_out(scores, config.scenario_set))
+            if config.scenario_set is not None and result.status == "complete":
+                scores = robust_held_out(
+                    result,
+                    out,
+                    args.held_out,
+                    nominal_gains=nominal_gains,
+                    resume=args.resume,
+                    progress=progress,
+                    executor=executor,
+                )
+                if scores is None:
+                    return INTERRUPTED_STATUS
+                if not args.json:
+                    print(format_held_out(scores, config.scenario_set))
     sys.stdout.flush()  # the search's own lines first, the warnings after them
-    for edge in result.summary["at_bounds"]:
-        print(at_bounds_warning(edge, config), file=sys.stderr)
+    if result.status == "complete":  # an interrupted search's best so far is no verdict
+        for edge in result.summary["at_bounds"]:
+            print(at_bounds_warning(edge, config), file=sys.stderr)
     if args.json:
         doc = {**result.summary, "out": os.fspath(out), "timing": result.timing}
         print(json.dumps(doc, allow_nan=False))

@@ -1,5 +1,7 @@
 """JSON and CSV outputs, written atomically (a temporary file beside the target, then
-``os.replace``: :mod:`wmr_gym.atomic`)."""
+``os.replace``: :mod:`wmr_gym.atomic`). Only a regular file is replaced, keeping its mode; a
+symlink's target is written; a folder, a device or a FIFO at the path is an OSError naming it,
+before anything is written."""
 
 from __future__ import annotations
 

@@ -19,10 +19,8 @@ of minus the gains-mode episode return, which is the cost ``J`` of ``wmr_gym.Cos
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,6 +30,7 @@ from wmr_gym.envs.observation import OBS
 from wmr_gym.policies import run_policies
 
 from ..errors import InputError
+from ..files.records import read_json
 from ..search.optimizers import CMAES, default_popsize
 from . import config
 
@@ -227,14 +226,12 @@ def schedule_document(
     }
 
 
+MAX_SCHEDULE_BYTES = 10_000_000  # a schedule file is a few kB, its history included
+
+
 def load_schedule(path: str) -> ErrorSchedule:
     """The schedule of a ``schedule.json``; InputError naming the file and what is wrong."""
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read schedule file {path!r}: {exc.strerror}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"schedule file {path!r} is not valid JSON: {exc}") from None
+    doc = read_json(path, "schedule file", MAX_SCHEDULE_BYTES)  # strict: no NaN, no 1e309
     if not isinstance(doc, dict) or doc.get("format") != SCHEDULE_FORMAT:
         raise InputError(f"{path!r} is not a schedule file of format {SCHEDULE_FORMAT}")
     try:

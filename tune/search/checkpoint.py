@@ -14,10 +14,14 @@ An uncompressed ``numpy.savez`` archive, read back with ``allow_pickle=False``:
   shape and bytes, in name order).
 
 Written atomically after every generation; ``--resume`` loads it only if it is a checkpoint of
-this format and version, unaltered (checksum), written with the same settings, and its log
-replays. Anything else (missing, unreadable, corrupt, truncated, another format, the pickle
-``checkpoint.pkl`` of earlier versions, another version, other settings) is refused with a
-one-line InputError naming the file and the problem.
+this format and version, unaltered (checksum), written with the same settings, its log replays
+and every value is one a search writes (the checksum is unkeyed, so an altered file can be
+re-signed): meta JSON without NaN, Infinity or numbers beyond a float, candidates in [-1, 1],
+costs finite and >= 0, best gains inside the search box (frozen ones at their start values) and
+those of the best candidate told. Anything else (missing, unreadable, corrupt, truncated,
+another format, the pickle ``checkpoint.pkl`` of earlier versions, another version, other
+settings, a bad value) is refused with a one-line InputError naming the file and the problem
+(a bad value: the entry or field).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import json
 import math
 import os
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +40,8 @@ import numpy as np
 from wmr_gym.atomic import write_atomic_bytes
 
 from ..errors import InputError
-from .objective import Evaluation
+from ..files.records import NotJSON, parse_json
+from .objective import Evaluation, Objective
 from .settings import SearchConfig
 from .state import HISTORY_COLUMNS, SearchState, new_state
 
@@ -44,6 +50,34 @@ LEGACY_CHECKPOINT = "checkpoint.pkl"
 CHECKPOINT_FORMAT = "wmr-gym tune checkpoint"
 CHECKPOINT_VERSION = 3  # 3: JSON and arrays with a checksum, optimisers replayed (2: a pickle)
 MAX_CHECKPOINT_BYTES = 2**31  # far above what the budget cap needs (about 100 B per evaluation)
+# How far past a box edge a searched gain may lie, relative to the edge: denormalising +-1 by
+# exp(log(low) + ... (log(high) - log(low))) lands within a few ulps of the edge, not on it.
+BOX_TOLERANCE = 1e-9
+
+
+class _BadValue(ValueError):
+    """A checkpoint entry that has the right shape but a value no search writes."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f"{field}: {problem}")
+        self.field = field
+        self.problem = problem
+
+
+def gains_problem(config: SearchConfig, gains: Mapping[str, float]) -> str | None:
+    """What is wrong with a search's best gains ``{name: finite value}`` (every gain of the
+    controller), None if nothing: a free gain outside the search box of ``config`` (the
+    overrides included), or a frozen gain away from its start value, which it keeps exactly."""
+    box = config.box_record()
+    for name, value in gains.items():
+        if name in config.freeze:
+            if value != config.start[name]:
+                return f"{name} = {value!r}, but it is frozen at {config.start[name]!r}"
+            continue
+        low, high = box[name]
+        if not low * (1 - BOX_TOLERANCE) <= value <= high * (1 + BOX_TOLERANCE):
+            return f"{name} = {value!r} is outside the search box [{low:g}, {high:g}]"
+    return None
 
 
 def checkpoint_path(out: str | os.PathLike) -> Path:
@@ -150,6 +184,10 @@ def load_checkpoint(out: str | os.PathLike, config: SearchConfig) -> SearchState
         )
     try:
         return _rebuild(config, meta, arrays)
+    except _BadValue as exc:
+        raise InputError(
+            f"--resume: {name} holds a bad {exc.field}: {exc.problem}; not resumed"
+        ) from None
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise InputError(
             f"--resume: {name} does not rebuild a search with these settings "
@@ -180,9 +218,11 @@ def _read_meta(arrays: dict[str, np.ndarray], name: str) -> dict:
     meta_bytes = meta_array.tobytes()
     if checkpoint_digest(meta_bytes, arrays) != digest.tobytes().decode("ascii", "replace"):
         raise InputError(f"--resume: {name} fails its checksum (altered or damaged); not resumed")
+    # The strict reader: the checksum is unkeyed, so a re-signed meta may hold NaN, Infinity or
+    # 1e309 (json.loads takes them all), or nest deep enough to exhaust the stack.
     try:
-        meta = json.loads(meta_bytes.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        meta = parse_json(meta_bytes.decode("utf-8"), f"--resume: {name} meta")
+    except (UnicodeDecodeError, NotJSON):
         raise InputError(
             f"--resume: {name} is not a tune checkpoint (its meta is not JSON)"
         ) from None
@@ -234,31 +274,117 @@ def _history(rows: object, generations: int) -> list[dict]:
     return rows
 
 
+def _within(name: str, values: np.ndarray, low: float, high: float = math.inf) -> np.ndarray:
+    """``values`` (finite, from :func:`_numbers`) if all lie in [low, high], else _BadValue
+    naming the first that does not."""
+    outside = (values < low) | (values > high)
+    if outside.any():
+        value = float(values[outside].flat[0])
+        allowed = f">= {low:g}" if high == math.inf else f"in [{low:g}, {high:g}]"
+        raise _BadValue(name, f"values must be {allowed}, found {value!r}")
+    return values
+
+
+def _searched_gains(config: SearchConfig, name: str, rows: np.ndarray) -> np.ndarray:
+    """``rows`` (P, k) of full gains (finite) if each lies where a search of ``config`` can put
+    it (:func:`gains_problem`), else _BadValue naming the first that does not. Vectorised, as
+    nsga2's archive holds a row per evaluation."""
+    names = list(config.box_record())
+    box = np.array(list(config.box_record().values()))
+    start = np.array([config.start[n] for n in names])
+    frozen = np.array([n in config.freeze for n in names])
+    inside = (rows >= box[:, 0] * (1 - BOX_TOLERANCE)) & (rows <= box[:, 1] * (1 + BOX_TOLERANCE))
+    good = np.where(frozen, rows == start, inside).all(axis=1)
+    if not good.all():
+        row = rows[int(np.argmin(good))]
+        problem = gains_problem(config, dict(zip(names, (float(v) for v in row), strict=True)))
+        raise _BadValue(name, problem or "gains outside the search box")
+    return rows
+
+
+def _told(arrays: dict[str, np.ndarray], sizes: list[int], objective: Objective, n_obj: int):
+    """The told log: per generation (x, cost, objectives or None), each checked to be what an
+    optimiser asks (x in [-1, 1]) and a cost gives (finite, >= 0)."""
+    bounds = np.cumsum([0, *sizes])
+    n = int(bounds[-1])
+    x = _within("told_x", _numbers(arrays, "told_x", (n, objective.n_free), finite=True), -1, 1)
+    cost = _within("told_cost", _numbers(arrays, "told_cost", (n,), finite=True), 0.0)
+    objectives = None
+    if n_obj > 1:
+        objectives = _numbers(arrays, "told_objectives", (n, 2), finite=True)
+        objectives = _within("told_objectives", objectives, 0.0)
+    return [
+        (x[a:b], cost[a:b], None if objectives is None else objectives[a:b])
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+    ]
+
+
+def _best(
+    config: SearchConfig, objective: Objective, meta: dict, arrays: dict[str, np.ndarray], opt
+) -> Evaluation:
+    """The best candidate's evaluation, checked: its gains are those of the best candidate
+    replayed (so inside the box), its costs finite and >= 0, its metrics >= 0."""
+    n_gains, n_scenarios = len(objective.cls.names()), len(config.scenarios)
+    names = meta["best_metrics"]
+    if not (isinstance(names, list) and names and all(isinstance(m, str) for m in names)):
+        raise ValueError("best metric names expected")
+    gains = _numbers(arrays, "best_gains", (1, n_gains), finite=True)
+    _searched_gains(config, "best_gains", gains)
+    # rtol: the replayed gains are computed again, on a batch of one instead of a generation
+    if not np.allclose(gains, objective.gains(opt.result.best_x), rtol=BOX_TOLERANCE, atol=0.0):
+        raise _BadValue("best_gains", "they are not the gains of the best candidate told")
+    metrics = {}
+    for i, m in enumerate(names):
+        values = _numbers(arrays, f"best_metric_{i}", (1, n_scenarios))
+        # A diverged run may carry an infinite metric (scenario_metrics shows it as None); NaN
+        # or a negative value is no metric (every one is a time, an integral or a magnitude).
+        if values.dtype.kind == "f" and not (values >= 0).all():
+            raise _BadValue(f"best_metric_{i} ({m})", "values must be >= 0")
+        metrics[m] = values
+    cost = _within("best_cost", _numbers(arrays, "best_cost", (1,), finite=True), 0.0)
+    scenario_cost = _numbers(arrays, "best_scenario_cost", (1, n_scenarios), finite=True)
+    objectives = _numbers(arrays, "best_objectives", (1, 2), finite=True)
+    return Evaluation(
+        gains=gains,
+        cost=cost,
+        scenario_cost=_within("best_scenario_cost", scenario_cost, 0.0),
+        metrics=metrics,
+        objectives=_within("best_objectives", objectives, 0.0),
+    )
+
+
+def _archive(
+    config: SearchConfig, objective: Objective, arrays: dict[str, np.ndarray], keys, n: int
+) -> dict:
+    """nsga2's archive of ``n`` candidates, each entry checked like the told log and the best."""
+    n_gains = len(objective.cls.names())
+    widths = {"x": (n, objective.n_free), "gains": (n, n_gains), "objectives": (n, 2)}
+    archive = {}
+    for k in keys:
+        values = _numbers(arrays, f"archive_{k}", widths.get(k, (n,)), finite=True)
+        if k == "x":
+            values = _within("archive_x", values, -1, 1)
+        elif k == "gains":
+            values = _searched_gains(config, "archive_gains", values)
+        else:
+            values = _within(f"archive_{k}", values, 0.0)
+        archive[k] = values.astype(float)
+    return archive
+
+
 def _rebuild(config: SearchConfig, meta: dict, arrays: dict[str, np.ndarray]) -> SearchState:
     """The state the checkpoint describes: a fresh state of ``config`` whose optimiser is replayed
-    through the told log, with the counts, history, best and archive read back."""
+    through the told log, with the counts, history, best and archive read back. The checksum is
+    unkeyed (anyone can re-sign an altered file), so every value is checked, not only the digest."""
     objective = config.objective()
     state = new_state(config, objective)
     opt = state.optimizer
     if meta["optimizer"] != opt.name:
         raise ValueError(f"optimizer {meta['optimizer']!r}, not {opt.name!r}")
     sizes = [int(n) for n in meta["told_sizes"]]
-    told = []
     if any(n < 1 for n in sizes):
         raise ValueError("generation sizes must be >= 1")
-    if sizes:
-        bounds = np.cumsum([0, *sizes])
-        n = int(bounds[-1])
-        x = _numbers(arrays, "told_x", (n, objective.n_free), finite=True)
-        cost = _numbers(arrays, "told_cost", (n,), finite=True)
-        objectives = (
-            _numbers(arrays, "told_objectives", (n, 2), finite=True)
-            if opt.n_objectives > 1
-            else None
-        )
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            told.append((x[a:b], cost[a:b], None if objectives is None else objectives[a:b]))
-    opt.replay(told)
+    opt.replay(_told(arrays, sizes, objective, opt.n_objectives) if sizes else [])
     if opt.result.evaluations != meta["evaluations"]:
         raise ValueError(
             f"{opt.result.evaluations} evaluations replayed, {meta['evaluations']} saved"
@@ -270,28 +396,12 @@ def _rebuild(config: SearchConfig, meta: dict, arrays: dict[str, np.ndarray]) ->
     state.elapsed_s = float(meta["elapsed_s"])
     if not (math.isfinite(state.elapsed_s) and state.elapsed_s >= 0):
         raise ValueError(f"elapsed time {state.elapsed_s!r}")
-    n_gains, n_scenarios = len(objective.cls.names()), len(config.scenarios)
     if sizes:
-        names = meta["best_metrics"]
-        if not (isinstance(names, list) and names and all(isinstance(m, str) for m in names)):
-            raise ValueError("best metric names expected")
-        state.best = Evaluation(
-            gains=_numbers(arrays, "best_gains", (1, n_gains)),
-            cost=_numbers(arrays, "best_cost", (1,)),
-            scenario_cost=_numbers(arrays, "best_scenario_cost", (1, n_scenarios)),
-            metrics={
-                m: _numbers(arrays, f"best_metric_{i}", (1, n_scenarios))
-                for i, m in enumerate(names)
-            },
-            objectives=_numbers(arrays, "best_objectives", (1, 2)),
-        )
+        state.best = _best(config, objective, meta, arrays, opt)
         if float(state.best.cost[0]) != opt.result.best_cost:
             raise ValueError("the best evaluation saved is not the best candidate replayed")
     if state.archive is not None:
-        n = opt.result.evaluations
-        widths = {"x": (n, objective.n_free), "gains": (n, n_gains), "objectives": (n, 2)}
-        state.archive = {
-            k: _numbers(arrays, f"archive_{k}", widths.get(k, (n,))).astype(float)
-            for k in state.archive
-        }
+        state.archive = _archive(
+            config, objective, arrays, list(state.archive), opt.result.evaluations
+        )
     return state

@@ -31,19 +31,28 @@ from typing import Any
 import numpy as np
 
 import wmr_gym
+from wmr_gym.background import Background
 from wmr_gym.controllers import CONTROLLERS, gains_class
 
 from ..errors import InputError
 from ..interrupts import sigint_ignored
 
 EXECUTORS = ("local", "dask", "ray")
+CONNECT_TIMEOUT = 10.0  # s: a cluster at an address that does not answer within it is refused
+DEFAULT_PORTS = {"dask": 8786, "ray": 6379, "ray://": 10001}  # the engines' own defaults
 MIN_CHUNK_RUNS = 64  # (candidate, scenario) runs per chunk below which a batch is not split
+LOCAL_CHUNK_RUNS = 4096  # runs of one compiled call here: a few seconds of 10 s scenarios
 TASK_RETRIES = 3  # times a task whose worker died runs again
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1"}  # one kernel thread per worker of a cluster we start
 
 
 class LocalExecutor:
-    """Everything in this process: :func:`wmr_gym.rollout_many` itself, tasks one after another."""
+    """Everything in this process: :func:`wmr_gym.rollout_many` itself, tasks one after another.
+
+    A batch of more than ``LOCAL_CHUNK_RUNS`` runs goes through the kernel in chunks of rows: a
+    compiled call runs no signal handler, so an interrupt waits at most one chunk (a few
+    seconds), not one whole generation of a huge population; the result is the same, each member
+    being integrated on its own."""
 
     name = "local"
     workers = 1
@@ -53,7 +62,16 @@ class LocalExecutor:
         return [os.getpid()]
 
     def rollout_many(self, scenarios: Sequence, controller: str, gains: Any, **options) -> dict:
-        return wmr_gym.rollout_many(scenarios, controller, gains, **options)
+        g = np.atleast_2d(np.asarray(gains))
+        scenarios = tuple(scenarios)
+        rows = max(1, LOCAL_CHUNK_RUNS // max(len(scenarios), 1))
+        if g.ndim != 2 or g.shape[0] <= rows:
+            return wmr_gym.rollout_many(scenarios, controller, gains, **options)
+        parts = [
+            wmr_gym.rollout_many(scenarios, controller, g[i : i + rows], **options)
+            for i in range(0, g.shape[0], rows)
+        ]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def imap_unordered(self, fn: Callable, items: Sequence) -> Iterator[tuple[int, Any]]:
         for i, item in enumerate(items):
@@ -190,11 +208,16 @@ class DaskExecutor(_Distributed):
         _quiet_loggers(["distributed", "tornado", "asyncio"])
         self.chunks = chunks
         self._cluster = None
-        with sigint_ignored():
-            if address is None:
+        if address is None:
+            with sigint_ignored():  # the workers we start must not die of the user's Ctrl-C
                 self._cluster = local_cluster(n_workers or os.cpu_count() or 1)
-                address = self._cluster.scheduler_address
-            self.client = Client(address, set_as_default=False)
+            self.client = Client(self._cluster.scheduler_address, set_as_default=False)
+        else:  # nothing is started here, so Ctrl-C stays with us while we connect
+            probe_cluster("dask", address)
+            try:
+                self.client = Client(address, set_as_default=False, timeout=CONNECT_TIMEOUT)
+            except Exception as exc:  # noqa: BLE001 - whatever answers there, it is no scheduler
+                raise _unreachable("dask", address, exc) from None
         try:
             self.workers = max(1, sum(self.client.nthreads().values()))
             self.worker_pids = self.warm_up_workers()
@@ -261,11 +284,17 @@ class RayExecutor(_Distributed):
                 "configure_logging": True,
             }
             if address is None:  # a new instance, never one that happens to run here already
-                address = "local"
                 options["num_cpus"] = num_cpus or os.cpu_count() or 1
                 options["runtime_env"] = {"env_vars": dict(WORKER_ENV)}
-            with sigint_ignored():
-                ray.init(address=address, **options)
+                with sigint_ignored(), _signals_kept():
+                    ray.init(address="local", **options)
+            else:  # nothing is started here, so Ctrl-C stays with us while we connect
+                probe_cluster("ray", address)
+                try:
+                    with _signals_kept():
+                        ray.init(address=address, **options)
+                except Exception as exc:  # noqa: BLE001 - whatever answers there, it is no cluster
+                    raise _unreachable("ray", address, exc) from None
         try:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
             self.worker_pids = self.warm_up_workers()
@@ -307,6 +336,99 @@ class RayExecutor(_Distributed):
 
 
 Executor = LocalExecutor | DaskExecutor | RayExecutor
+
+
+@contextlib.contextmanager
+def _signals_kept():
+    """Restore the SIGINT and SIGTERM handlers after the block: ``ray.init`` installs its own,
+    which would end the command without the interrupt contract (status 15, no line)."""
+    import signal
+
+    kept = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in kept.items():
+            if handler is not None:
+                signal.signal(sig, handler)
+
+
+def _host_port(name: str, address: str) -> tuple[str, int] | None:
+    """(host, port) of a cluster address, or None for one without a host (Ray's ``auto``)."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "", address
+    if name == "ray" and rest == "auto":
+        return None
+    host, colon, port = rest.rpartition(":")
+    if not colon:
+        host, port = rest, ""
+    default = DEFAULT_PORTS["ray://" if scheme == "ray" else name]
+    try:
+        number = int(port) if port else default
+    except ValueError:
+        raise InputError(
+            f"--executor {name}={address}: the port {port!r} is not a number"
+        ) from None
+    if not host or not 0 < number < 65536:
+        raise InputError(f"--executor {name}={address}: not a host:port address")
+    return host.strip("[]"), number
+
+
+def check_reachable(name: str, address: str) -> None:
+    """InputError, within ``CONNECT_TIMEOUT``, unless a TCP connection to the address's host and
+    port opens (the engines themselves retry for a minute or more before they give up)."""
+    import socket
+
+    target = _host_port(name, address)
+    if target is None:
+        return
+    try:
+        socket.create_connection(target, timeout=CONNECT_TIMEOUT).close()
+    except OSError as exc:
+        raise _unreachable(name, address, exc) from None
+
+
+def _connects(name: str, address: str) -> bool:
+    """Connect to the ``name`` cluster at ``address`` and leave (in a child process: its stderr,
+    where the engines log their retries, goes nowhere)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)
+    if name == "ray":
+        import ray
+
+        ray.init(
+            address=address,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.ERROR,
+        )
+        ray.shutdown()
+    else:
+        from dask.distributed import Client
+
+        Client(address, set_as_default=False, timeout=CONNECT_TIMEOUT).close()
+    return True
+
+
+def probe_cluster(name: str, address: str) -> None:
+    """InputError within ``CONNECT_TIMEOUT`` unless a ``name`` cluster answers at ``address``.
+
+    ``ray.init`` retries a silent address for a minute in C++ code, where no signal handler runs,
+    and a Dask client can wait for a handshake that never comes, so the first attempt is made in
+    a child process, which this process stops on Ctrl-C or at the deadline."""
+    check_reachable(name, address)
+    try:
+        Background(_connects, name, address).result(timeout=CONNECT_TIMEOUT)
+    except Exception as exc:  # noqa: BLE001 - the child's failure, whatever it was
+        raise _unreachable(name, address, exc) from None
+
+
+def _unreachable(name: str, address: str, exc: BaseException) -> InputError:
+    reason = (
+        getattr(exc, "strerror", None) or " ".join(str(exc).split())[:200] or type(exc).__name__
+    )
+    return InputError(f"--executor {name}={address}: cannot connect to the cluster ({reason})")
 
 
 def missing_extra(extra: str) -> InputError:

@@ -72,6 +72,7 @@ def run_search(
     should_stop: Callable[[SearchState], bool] | None = None,
     state: SearchState | None = None,
     executor: Executor | None = None,
+    lock: bool = True,
 ) -> SearchResult:
     """Run (or resume) a search; write its checkpoint every generation and its outputs at the end.
 
@@ -87,10 +88,14 @@ def run_search(
             resumed search loads it once it holds the folder's lock).
         executor: where each generation's batched rollout runs (:mod:`tune.search.executors`; default
             this process); the result is the same on every executor.
+        lock: lock ``out`` for the search (False: the caller holds its lock already, taken
+            before it looked at the folder).
     """
     if out is None:
         return _run(config, None, resume, progress, should_stop, state, executor)
     Path(out).mkdir(parents=True, exist_ok=True)
+    if not lock:
+        return _run(config, out, resume, progress, should_stop, state, executor)
     with folder_lock(out):
         return _run(config, out, resume, progress, should_stop, state, executor)
 

@@ -8,12 +8,14 @@ atomically, to ``OUT/cells/KEY.json`` (:attr:`tune.search.sweep_spec.Cell.key`, 
 settings), so an interrupted sweep keeps every finished cell and ``resume`` runs only the others. A
 search is deterministic given its settings, so a cell gives the same record on every executor and
 every worker (the wall times aside), and a cell rerun after its worker died gives the record it
-would have given.
+would have given. A record read back on ``resume`` is checked like user input (the strict reader
+of :mod:`tune.files.records`, then every field the tables use), before anything is written.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import sys
@@ -21,8 +23,11 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ..errors import InputError
+from ..files.records import NotJSON, read_json
 from ..files.writers import write_json
 from ..report.tables import markdown_table
+from .checkpoint import gains_problem
 from .executors import Executor, LocalExecutor
 from .loop import run_search
 from .settings import SearchConfig
@@ -32,6 +37,9 @@ CELLS = "cells"
 RECORD_VERSION = 1
 # Columns of sweep.csv after the cell's axis values.
 RESULT_COLUMNS = ("best_cost", "hand_tuned_cost", "generations", "evaluations", "seconds")
+# Far above the largest record the caps allow (its history and summary grow with the generations
+# and the variants), and a bound on what one cell's file can make this process read.
+MAX_RECORD_BYTES = 2**28
 
 
 def run_cell(config: SearchConfig) -> dict:
@@ -62,16 +70,95 @@ def cell_path(out: str | os.PathLike, cell: Cell) -> Path:
 
 def read_record(out: str | os.PathLike, cell: Cell) -> dict | None:
     """The finished record of ``cell`` in ``out``, None if there is none (or it is not a record of
-    this cell: then the cell runs again and its file is replaced)."""
+    this cell: not JSON, another version, other settings; then the cell runs again and its file
+    is replaced). A record of this cell with a value no search gives is refused: InputError
+    naming the file and the field (a hand-edited record is not silently rerun or tabulated)."""
+    path = cell_path(out, cell)
+    if not path.exists() and not path.is_symlink():
+        return None
+    what = f"sweep record {os.fspath(path)!r}"
     try:
-        doc = json.loads(cell_path(out, cell).read_text())
-    except (OSError, ValueError):
+        doc = read_json(path, "sweep record", MAX_RECORD_BYTES)
+    except NotJSON:
         return None
     if not isinstance(doc, dict) or doc.get("version") != RECORD_VERSION:
         return None
     if doc.get("params") != cell.params or doc.get("settings") != cell.config.settings():
         return None
+    check_record(doc, cell.config, what)
     return doc
+
+
+def _shown(value: object) -> str:
+    """A value for a message: short, one line, whatever its nesting."""
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, list):
+        return "a list"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _field(doc: dict, key: str, what: str) -> object:
+    if key not in doc:
+        raise InputError(f"{what}: {key} is missing")
+    return doc[key]
+
+
+def _check_number(
+    what: str, key: str, value: object, low: float = -math.inf, high: float = math.inf
+) -> None:
+    """A finite real number (not a bool) in [low, high]."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or not low <= value <= high
+    ):
+        allowed = "" if low == -math.inf else f" >= {low:g}"
+        if high != math.inf:
+            allowed = f" in [{low:g}, {high:g}]"
+        raise InputError(f"{what}: {key} must be a finite number{allowed}, got {_shown(value)}")
+
+
+def _check_count(what: str, key: str, value: object, high: int) -> None:
+    """A whole number in [1, high]: a finished search ran at least one generation."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= high:
+        raise InputError(
+            f"{what}: {key} must be a whole number in [1, {high}], got {_shown(value)}"
+        )
+
+
+def _check_gains(what: str, value: object, config: SearchConfig) -> None:
+    """``{gain: value}`` of the controller's gains, finite, where the search could have put them."""
+    names = list(config.box_record())
+    if not isinstance(value, dict):
+        raise InputError(
+            f"{what}: best_gains must map the {config.controller} gains to numbers, got "
+            f"{_shown(value)}"
+        )
+    unknown = sorted(set(value) - set(names))
+    missing = [n for n in names if n not in value]
+    if unknown or missing:
+        problem = f"has an unknown gain {_shown(unknown[0])}" if unknown else f"lacks {missing[0]}"
+        raise InputError(
+            f"{what}: best_gains {problem}; the {config.controller} gains are {', '.join(names)}"
+        )
+    for name in names:
+        _check_number(what, f"best_gains.{name}", value[name])
+    problem = gains_problem(config, value)
+    if problem is not None:
+        raise InputError(f"{what}: best_gains.{problem}")
+
+
+def check_record(doc: dict, config: SearchConfig, what: str) -> None:
+    """InputError naming ``what`` and the field unless every field that sweep.csv, sweep.md and
+    ``--json`` use holds a value the search of ``config`` can give."""
+    for key in ("best_cost", "hand_tuned_cost", "seconds"):
+        _check_number(what, key, _field(doc, key, what), 0.0)
+    _check_count(what, "generations", _field(doc, "generations", what), config.generations)
+    _check_count(what, "evaluations", _field(doc, "evaluations", what), config.budget)
+    _check_gains(what, _field(doc, "best_gains", what), config)
 
 
 def finished_cells(out: str | os.PathLike) -> list[Path]:

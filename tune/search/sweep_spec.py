@@ -32,15 +32,17 @@ import sys
 from dataclasses import dataclass
 
 from wmr_gym import SCENARIOS
-from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.controllers import CONTROLLERS, gains_class
 from wmr_gym.robot_file import load_robot
 from wmr_gym.validation import positive
 
 from ..errors import InputError, SettingError
 from ..files.path_csv import load_path_scenario
+from .optimizers import OPTIMIZERS, default_popsize
 from .settings import (
     DEFAULT_BUDGET,
     DEFAULT_VARIANTS,
+    MAX_GENERATION_RUNS,
     PAPER_SCENARIOS,
     PAPER_TORQUE_LIMIT,
     SearchConfig,
@@ -53,6 +55,7 @@ else:  # pragma: no cover - the conditional dependency of Python 3.10
 
 MAX_CELLS = 1000  # searches in one sweep
 MAX_SPEC_BYTES = 1_000_000
+MAX_SHOWN = 60  # characters of a value or key shown in a message
 
 _INT, _NUMBER, _NUMBER_OR_NONE, _TEXT = "an integer", "a number", "a number or 'none'", "a string"
 # key: (kind of one value, default); the grid's order is this order.
@@ -101,6 +104,16 @@ class Cell:
         return ", ".join(f"{k} {v}" for k, v in self.params.items())
 
 
+def _shown(value: object) -> str:
+    """A spec value for a message: its repr cut short (a key or list can be as long, or nested
+    as deep, as the file allows)."""
+    try:
+        text = repr(value)
+    except RecursionError:
+        text = f"a {type(value).__name__} nested too deeply to show"
+    return text if len(text) <= MAX_SHOWN else text[: MAX_SHOWN - 3] + "..."
+
+
 def _check_value(key: str, kind: str, value: object) -> object:
     ok = {
         _INT: isinstance(value, int) and not isinstance(value, bool),
@@ -110,7 +123,7 @@ def _check_value(key: str, kind: str, value: object) -> object:
         or (isinstance(value, str) and value.strip().lower() == "none"),
     }[kind]
     if not ok:
-        raise InputError(f"{key} must be {kind} or a list of them, got {value!r}")
+        raise InputError(f"{key} must be {kind} or a list of them, got {_shown(value)}")
     if kind == _NUMBER_OR_NONE and isinstance(value, str):
         return None
     if kind in (_NUMBER, _NUMBER_OR_NONE):
@@ -131,6 +144,27 @@ def _axis(key: str, raw: object) -> list:
     if repeated:
         raise InputError(f"{key} lists {', '.join(repeated)} more than once")
     return values
+
+
+def check_generation_runs(params: dict) -> None:
+    """SettingError unless a robust cell's generation, its candidates x ``variants`` runs, is
+    within tune's cap (:data:`MAX_GENERATION_RUNS`): SearchConfig checks the same, but only after
+    drawing the variants, which takes about 20 s per cell at 100,000 of them."""
+    if params.get("scenario_set") is None or not isinstance(params.get("variants"), int):
+        return
+    controller, optimizer = params.get("controller"), params.get("optimizer")
+    popsize = params.get("popsize")
+    if popsize is None:
+        if controller not in CONTROLLERS or optimizer not in OPTIMIZERS:
+            return  # SearchConfig names the unknown one
+        popsize = default_popsize(optimizer, len(gains_class(controller).names()))
+    runs = popsize * params["variants"]
+    if runs > MAX_GENERATION_RUNS:
+        raise SettingError(
+            "variants",
+            f"{params['variants']} x popsize {popsize} is {runs} runs per generation; at most "
+            f"{MAX_GENERATION_RUNS}",
+        )
 
 
 def cell_config(params: dict, base: str | os.PathLike = ".") -> SearchConfig:
@@ -170,6 +204,7 @@ def cell_config(params: dict, base: str | os.PathLike = ".") -> SearchConfig:
             settings["scenarios"] = tuple(scenarios)
         elif params.get("path") is not None:
             raise InputError("path and scenario_set exclude each other; give one")
+        check_generation_runs(params)
         return SearchConfig(**settings)
     except (SettingError, InputError) as exc:
         raise InputError(f"cell ({label}): {exc}") from None
@@ -180,7 +215,7 @@ def expand(spec: dict, base: str | os.PathLike = ".") -> list[Cell]:
     (``robot``, ``path``) are relative to the folder ``base``."""
     unknown = sorted(set(spec) - set(AXES))
     if unknown:
-        raise InputError(f"unknown key {unknown[0]!r}; allowed: {', '.join(AXES)}")
+        raise InputError(f"unknown key {_shown(unknown[0])}; allowed: {', '.join(AXES)}")
     robust = "scenario_set" in spec
     if robust and "scenarios" in spec:
         raise InputError("scenarios and scenario_set exclude each other; give one")
@@ -225,13 +260,20 @@ def load_spec(path: str | os.PathLike) -> list[Cell]:
         raise InputError(f"{shown!r}: cannot read the spec ({exc.strerror or exc})") from None
     if len(data) > MAX_SPEC_BYTES:
         raise InputError(f"{shown!r}: a spec is at most {MAX_SPEC_BYTES} bytes")
+    # tomllib parses arrays and tables by recursion, so a spec nested thousands deep raises
+    # RecursionError (thousands of lines of traceback); so could a walk over such a value.
+    too_deep = f"{shown!r}: the spec is nested too deeply to be read (a spec's values are flat)"
     try:
         spec = tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError:
         raise InputError(f"{shown!r}: the spec is not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{shown!r}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise InputError(too_deep) from None
     try:
         return expand(spec, os.path.dirname(os.path.abspath(path)))
     except InputError as exc:
         raise InputError(f"{shown!r}: {exc}") from None
+    except RecursionError:
+        raise InputError(too_deep) from None

@@ -127,14 +127,26 @@ def _score(section: Section, bounds: dict) -> None:
 
 
 def ratios(metrics: dict, doc: dict | None) -> dict:
-    """The tracking settling time and the cost of ``metrics`` over a cached bound ``doc``."""
+    """The tracking settling time and the cost of ``metrics`` over a cached bound ``doc``; a
+    ratio is None (shown as ``-``) where the value is missing or the bound is not a positive
+    finite number."""
     if doc is None:
         return {}
-    settle = metrics.get("settling_time_tracking")
     return {
-        "track_ratio": None if settle is None else settle / doc["minimum_time_band"],
-        "cost_ratio": metrics["cost"] / doc["minimum_cost"],
+        "track_ratio": _ratio(metrics.get("settling_time_tracking"), doc.get("minimum_time_band")),
+        "cost_ratio": _ratio(metrics.get("cost"), doc.get("minimum_cost")),
     }
+
+
+def _ratio(value: object, bound: object) -> float | None:
+    """``value / bound``, None unless both are real numbers and the bound is finite and > 0: the
+    cache reader refuses other bounds, but a table must not crash (ZeroDivisionError) after
+    minutes of searches on one that slipped through."""
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (value, bound)):
+        return None
+    if not 0 < bound < float("inf"):  # False for NaN too
+        return None
+    return value / bound
 
 
 def _bound_lines(bounds: dict) -> str:

@@ -362,16 +362,31 @@ class RobotBatch:
             cost_cap=w.cap,
             diverged_penalty=w.diverged_penalty,
         )
+        self._bind_step()
+
+    def _bind_step(self) -> None:
+        """The compiled decision of every member, bound to this batch's arrays."""
         self._step = bind(
             self._decide,
             self.members,
             self.member_state,
             self.episodes,
-            b.horizon,
+            self.batch.horizon,
             self.settings,
             self.actions,
             self.imperfections,
         )
+
+    def __getstate__(self) -> dict:
+        # the bound entry point is compiled code, which pickle cannot carry: it is bound again to
+        # the unpickled arrays, so that a pickled env continues exactly where it was
+        state = self.__dict__.copy()
+        del state["_step"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_step()
 
     def set_member(self, i: int, scenario: Scenario) -> None:
         """Give member ``i`` another scenario of the same horizon (a scenario set's variant),

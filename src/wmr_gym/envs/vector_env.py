@@ -20,7 +20,7 @@ from ..params import COEF, RobotParams
 from ..robot_file import Robot
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario
-from ..validation import integer
+from ..validation import SEED_MAX, integer, seed_value
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
     RobotBatch,
@@ -37,6 +37,27 @@ from .observation import observation_names, observation_space
 
 # From this many envs on, the threaded kernel beats the single-threaded one (thread start-up).
 PARALLEL_MIN_ENVS = 16
+
+
+def reset_seeds(seed: Any, num_envs: int) -> int | list[int] | None:
+    """A vector reset's ``seed``: None, one seed (the members take seed, seed + 1, ...) or one per
+    member, each in [0, SEED_MAX], as Python ints (gymnasium raises its own Error for a negative
+    seed and refuses numpy integers); ValueError naming the bad one."""
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+        return seed_value("seed", seed)
+    if (
+        isinstance(seed, (str, bytes))
+        or not isinstance(seed, (Sequence, np.ndarray))
+        or (isinstance(seed, np.ndarray) and seed.ndim != 1)
+        or len(seed) != num_envs
+    ):
+        raise ValueError(
+            f"seed must be an integer in [0, {SEED_MAX}] or a sequence of {num_envs} of them "
+            f"(one per environment), got {seed!r}"
+        )
+    return [seed_value(f"seed[{i}]", s) for i, s in enumerate(seed)]
 
 
 class WMRVectorEnv(VectorEnv):
@@ -186,6 +207,7 @@ class WMRVectorEnv(VectorEnv):
         seed: int | Sequence[int] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        seed = reset_seeds(seed, self.num_envs)  # before anything changes
         options = check_reset_options(options)
         if "scenario_set" in options:
             self.scenario_set = resolve_scenario_set(options["scenario_set"])

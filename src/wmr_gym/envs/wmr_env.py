@@ -17,6 +17,7 @@ from ..params import COEF, RobotParams
 from ..robot_file import Robot
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, get_scenario
+from ..validation import seed_value
 from .core import (
     DEFAULT_MAX_POSITION_ERROR,
     RobotBatch,
@@ -254,7 +255,9 @@ class WMREnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
+        # gymnasium raises its own Error for a negative seed and refuses numpy integers; the
+        # package's one seed range (0 to SEED_MAX) is checked here, as a ValueError naming it.
+        super().reset(seed=None if seed is None else seed_value("seed", seed))
         options = check_reset_options(options)
         if "scenario_set" in options:
             self.scenario_set = resolve_scenario_set(options["scenario_set"])

@@ -13,7 +13,7 @@ import wmr_gym
 from wmr_gym.robot_file import Robot
 
 from ...errors import InputError
-from ...files.probe import probe_file
+from ...files.probe import probe_file, refuse_same_file
 from ...files.writers import write_csv
 from ...rl import require_rl_extra
 from ...rl.policy import load_policy
@@ -48,6 +48,11 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     require_rl_extra()
     if args.save_trajectory is not None:
+        refuse_same_file(
+            "--save-trajectory",
+            args.save_trajectory,
+            {"MODEL.zip": args.model, "--robot": args.robot, "--path": args.path},
+        )
         probe_file("--save-trajectory", args.save_trajectory)
     robot = robot_of(args)
     # a path's horizon in whole decisions of either mode (10 ms torques, 0.1 s gains)

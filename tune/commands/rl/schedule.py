@@ -2,7 +2,9 @@
 training split (:mod:`tune.rl.schedule`), around gains tuned on that split. Writes
 ``schedule.json`` (the schedule, its gains far from and on the reference, its training cost
 beside the centre's, the search's settings and history) atomically into ``--out``; ``rl compare
---schedule`` scores it beside the policies. Needs no extra."""
+--schedule`` scores it beside the policies. ``--out`` is probed before any work and locked for the
+run (:mod:`tune.files.lock`), so a second run into it exits 2 instead of overwriting the first's
+schedule. Needs no extra."""
 
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ from tqdm import tqdm
 from wmr_gym.scenario_sets import ScenarioSet
 
 from ...files.gains import resolve_gains_arg
-from ...files.probe import probe_folder
+from ...files.lock import folder_lock
+from ...files.probe import probe_file, probe_folder
 from ...files.writers import write_json
 from ...interrupts import deferred
 from ...rl import config
@@ -60,7 +63,25 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     centre = resolve_gains_arg(args.centre_gains, config.GAINS_CONTROLLER)
     out = probe_folder("--out", args.out)
+    probe_file("--out", out / SCHEDULE_FILE)  # a folder or a FIFO there: refused before the fit
     variants = ScenarioSet(config.TRAIN_SET, "train", args.set_seed).draw(args.variants)
+    with folder_lock(out):
+        result, wall = _fit(args, centre, variants)
+        options = {"set_seed": args.set_seed, "variants": args.variants, "seed": args.seed}
+        doc = schedule_document(result, centre, **options, wall=wall)
+        with deferred():
+            write_json(out / SCHEDULE_FILE, doc)
+    print(
+        f"schedule: mean cost {result.cost:.6g} on {args.variants} training variants "
+        f"(the centre's gains {result.centre_cost:.6g}), band {result.schedule.band:.3g} m, "
+        f"{result.evaluations} evaluations in {wall:.0f} s"
+    )
+    print(f"wrote {SCHEDULE_FILE} to {out}")
+    return 0
+
+
+def _fit(args: argparse.Namespace, centre, variants) -> tuple:
+    """The CMA-ES fit of the schedule with a progress bar, and its wall time [s]."""
     bar = tqdm(total=args.evaluations, unit="eval", disable=args.no_progress)
 
     def progress(done: int, best: float) -> None:
@@ -72,17 +93,4 @@ def run(args: argparse.Namespace) -> int:
         result = fit_schedule(centre, variants, args.evaluations, args.seed, progress)
     finally:
         bar.close()
-    wall = time.perf_counter() - start
-    schedule = result.schedule
-    doc = schedule_document(
-        result, centre, set_seed=args.set_seed, variants=args.variants, seed=args.seed, wall=wall
-    )
-    with deferred():
-        write_json(out / SCHEDULE_FILE, doc)
-    print(
-        f"schedule: mean cost {result.cost:.6g} on {args.variants} training variants "
-        f"(the centre's gains {result.centre_cost:.6g}), band {schedule.band:.3g} m, "
-        f"{result.evaluations} evaluations in {wall:.0f} s"
-    )
-    print(f"wrote {SCHEDULE_FILE} to {out}")
-    return 0
+    return result, time.perf_counter() - start
