@@ -32,6 +32,9 @@ ROBOT = "[robot]\nmass = 2.0\ninertia = 0.02\nwheel_radius = 0.05\ntrack_width =
 NONFINITE = re.compile(r"\b(nan|inf|-inf|NaN|Infinity)\b")
 
 
+DOUBLED_PREFIX = re.compile(r"error:\s*\w*(Error|error):")
+
+
 def write(name: str, text: str | bytes) -> str:
     path = T / name
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
@@ -58,6 +61,8 @@ def cli_ok(argv: list[str], expect: int) -> str | None:
         return f"{err.count(chr(10))} stderr lines: {err[:200]!r}"
     if "Traceback" in err:
         return "a traceback"
+    if DOUBLED_PREFIX.search(err):
+        return f"a doubled prefix: {err[:200]!r}"
     if NONFINITE.search(out):
         return f"a non-finite number in the output: {out[:200]!r}"
     return None
