@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import wmr_gym
-from tune.studies import bounds as bound
+from tune.files import bound_cache
 from wmr_gym import kernel
 from wmr_gym.bounds import target_miss
 
@@ -31,7 +31,7 @@ def test_the_issue_s_scenarios_are_cached():
 @pytest.fixture(params=DOCS, ids=[p.stem for p in DOCS])
 def cache(request):
     doc = json.loads(request.param.read_text())
-    data = bound.torques_path(request.param).read_bytes()
+    data = bound_cache.torques_path(request.param).read_bytes()
     return doc, data
 
 
@@ -50,14 +50,14 @@ def _replay(doc: dict, torques: np.ndarray):
 
 def test_a_document_is_current_and_names_its_torque_archive(cache):
     doc, data = cache
-    assert bound.cached(doc["scenario"], doc["torque_limit"]) == doc
+    assert bound_cache.cached(doc["scenario"], doc["torque_limit"]) == doc
     assert hashlib.sha256(data).hexdigest() == doc["torques_sha256"]
 
 
 def test_replayed_torques_reach_the_bounds_and_stay_within_the_limit(cache):
     doc, data = cache
     archive = np.load(io.BytesIO(data))
-    for kind in bound.KINDS:
+    for kind in bound_cache.KINDS:
         assert np.max(np.abs(archive[kind][:-1, 1:])) <= doc["torque_limit"]
     cost = _replay(doc, archive["minimum_cost"])
     assert cost.duration == pytest.approx(doc["window"])

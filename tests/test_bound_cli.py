@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from tune.commands import main
-from tune.studies import bounds as bound
+from tune.files import bound_cache
 
 INSTALL = 'pip install "wmr-gym[bounds]"'
 
@@ -98,21 +98,21 @@ def test_json_document_csvs_and_cache_of_a_short_window(here, capsys):
     assert issue_keys <= set(doc)
     assert doc["scenario"] == "paper-origin" and doc["torque_limit"] == 0.3
     assert doc["window"] == pytest.approx(0.2)
-    assert set(doc["residuals"]) == set(bound.KINDS)
-    for kind in bound.KINDS:
+    assert set(doc["residuals"]) == set(bound_cache.KINDS)
+    for kind in bound_cache.KINDS:
         assert isinstance(doc[kind], float) and 0.0 < doc[kind] < math.inf
         assert set(doc["residuals"][kind]) == {"end_state", "value"}
     # a time bound's band is reached before the exact reference; both are under the window
     assert doc["minimum_time_band"] < doc["minimum_time_exact"] < doc["window"]
     # a given window's bound is cached apart: the main job's cached() never returns it
     assert doc["convergence"]["minimum_cost"]["window_rule"] == "given"
-    assert _finite_json(bound.cache_path("paper-origin", 0.3, window=0.2).read_text()) == doc
-    assert not bound.cache_path("paper-origin", 0.3).exists()
-    assert bound.cached("paper-origin", 0.3) is None
-    default = bound.cache_path("paper-origin", 0.3)
+    assert _finite_json(bound_cache.cache_path("paper-origin", 0.3, window=0.2).read_text()) == doc
+    assert not bound_cache.cache_path("paper-origin", 0.3).exists()
+    assert bound_cache.cached("paper-origin", 0.3) is None
+    default = bound_cache.cache_path("paper-origin", 0.3)
     default.write_text(json.dumps(doc))  # as if the default rule had computed it
-    assert bound.cached("paper-origin", 0.3) == doc
-    for kind in bound.KINDS:
+    assert bound_cache.cached("paper-origin", 0.3) == doc
+    for kind in bound_cache.KINDS:
         with open(out / f"{kind}.csv", newline="") as f:
             rows = list(csv.reader(f))
         assert rows[0] == ["t", "tau_r", "tau_l"]

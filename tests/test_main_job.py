@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import wmr_gym
+from tune.files import bound_cache
 from tune.report.tables import TABLE_METRICS
-from tune.studies import bounds as bound_cache
 from tune.studies.main_job import RATIO_COLUMNS, Budgets, run_main_job, table_text
 from wmr_gym.controllers import gains_class
 

@@ -260,7 +260,7 @@ def test_a_sweep_cell_on_a_robot_file_and_a_path(files):
 
 
 def test_a_bound_of_ones_own_task_is_cached_apart_from_the_built_in_one(tmp_path):
-    from tune.studies.bounds import cache_path
+    from tune.files.bound_cache import cache_path
 
     built_in = cache_path("paper-origin", 0.3, tmp_path)
     assert built_in.name == "paper-origin-0.3Nm.json"  # the committed cache's names stay

@@ -21,6 +21,7 @@ import pytest
 
 from tune.commands import main
 from tune.errors import InputError
+from tune.files import bound_cache
 from tune.files.lock import LOCK, folder_lock
 from tune.files.probe import probe_file, refuse_same_file
 from tune.studies import bounds as bound
@@ -311,19 +312,21 @@ def test_rl_schedule_refuses_a_fifo_where_schedule_json_goes(tmp_path, capsys):
 
 
 def test_cache_files_are_named_by_the_exact_limit(tmp_path):
-    assert bound.cache_path("paper-origin", 0.3, tmp_path).name == "paper-origin-0.3Nm.json"
-    assert bound.cache_path("circle", 1.0, tmp_path).name == "circle-1Nm.json"
-    near = bound.cache_path("paper-origin", 0.3000004, tmp_path)
+    assert bound_cache.cache_path("paper-origin", 0.3, tmp_path).name == "paper-origin-0.3Nm.json"
+    assert bound_cache.cache_path("circle", 1.0, tmp_path).name == "circle-1Nm.json"
+    near = bound_cache.cache_path("paper-origin", 0.3000004, tmp_path)
     assert near.name == "paper-origin-0.3000004Nm.json"
-    assert bound.cache_path("paper-origin", 0.3, tmp_path, 0.2).name.endswith("-window0.2s.json")
-    assert bound.cache_path("paper-origin", 0.3, tmp_path, 0.2 + 1e-12) != bound.cache_path(
-        "paper-origin", 0.3, tmp_path, 0.2
+    assert bound_cache.cache_path("paper-origin", 0.3, tmp_path, 0.2).name.endswith(
+        "-window0.2s.json"
     )
+    assert bound_cache.cache_path(
+        "paper-origin", 0.3, tmp_path, 0.2 + 1e-12
+    ) != bound_cache.cache_path("paper-origin", 0.3, tmp_path, 0.2)
 
 
 def test_storing_a_nearby_limit_leaves_the_committed_file(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    cache = tmp_path / bound.CACHE
+    cache = tmp_path / bound_cache.CACHE
     cache.mkdir(parents=True)
     shutil.copy(COMMITTED, cache / COMMITTED.name)
     doc = {**json.loads(COMMITTED.read_text()), "torque_limit": 0.3000004}
@@ -371,7 +374,7 @@ def test_a_bad_cache_is_ignored_with_one_warning_naming_file_and_field(tmp_path,
                                                                         field):  # fmt: skip
     path = tmp_path / COMMITTED.name
     path.write_text(text)
-    assert bound.cached("paper-origin", 0.3, tmp_path) is None
+    assert bound_cache.cached("paper-origin", 0.3, tmp_path) is None
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err.count("\n") == 1, captured.err
     assert captured.err.startswith(f"warning: ignoring the bound cache {str(path)!r}: ")
@@ -380,18 +383,18 @@ def test_a_bad_cache_is_ignored_with_one_warning_naming_file_and_field(tmp_path,
 
 def test_a_good_cache_is_read_silently_and_a_missing_one_is_none(tmp_path, capsys):
     shutil.copy(COMMITTED, tmp_path / COMMITTED.name)
-    assert bound.cached("paper-origin", 0.3, tmp_path) == _committed()
-    assert bound.cached("paper-origin", 0.3000004, tmp_path) is None  # its own, absent file
+    assert bound_cache.cached("paper-origin", 0.3, tmp_path) == _committed()
+    assert bound_cache.cached("paper-origin", 0.3000004, tmp_path) is None  # its own, absent file
     assert capsys.readouterr().err == ""
 
 
 def test_a_window_cache_must_hold_the_window_asked_for(tmp_path, capsys):
     doc = _with("window", 0.5)
-    bound.cache_path("paper-origin", 0.3, tmp_path, 0.5).write_text(json.dumps(doc))
-    assert bound.cached("paper-origin", 0.3, tmp_path, window=0.5) == doc
-    path = bound.cache_path("paper-origin", 0.3, tmp_path, 0.25)
+    bound_cache.cache_path("paper-origin", 0.3, tmp_path, 0.5).write_text(json.dumps(doc))
+    assert bound_cache.cached("paper-origin", 0.3, tmp_path, window=0.5) == doc
+    path = bound_cache.cache_path("paper-origin", 0.3, tmp_path, 0.25)
     path.write_text(json.dumps(doc))
-    assert bound.cached("paper-origin", 0.3, tmp_path, window=0.25) is None
+    assert bound_cache.cached("paper-origin", 0.3, tmp_path, window=0.25) is None
     assert "window 0.5 is not 0.25" in capsys.readouterr().err
 
 

@@ -155,3 +155,75 @@ def risk_cost(
     tail = np.sort(per_run, axis=-1)[..., -worst:].mean(axis=-1)
     fraction = np.asarray(metrics["diverged"], dtype=bool).mean(axis=-1)
     return np.where(fraction > 0, w.cap + (w.diverged_penalty - w.cap) * fraction, tail)
+
+
+# How a gain set's costs on several named scenarios (tasks) become one figure.
+AGGREGATES = ("mean", "normalized", "worst")
+AGGREGATE_LABELS = {
+    "mean": "mean over scenarios",
+    "normalized": "mean of cost / reference over scenarios",
+    "worst": "largest cost / reference over scenarios",
+}
+
+
+def check_aggregate(aggregate: str) -> str:
+    """``aggregate`` if it is one of ``AGGREGATES``, else ValueError naming it."""
+    if not (isinstance(aggregate, str) and aggregate in AGGREGATES):
+        raise ValueError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
+    return aggregate
+
+
+def check_references(references, scenarios) -> np.ndarray:
+    """(S,) reference costs, one per scenario (in ``scenarios``' order), each a finite number
+    > 0; ValueError naming the scenario otherwise: a ratio to 0 or to a non-finite cost means
+    nothing."""
+    references, scenarios = list(references), list(scenarios)
+    if len(references) != len(scenarios):
+        raise ValueError(
+            f"{len(references)} reference costs for {len(scenarios)} scenarios; one per scenario"
+        )
+    values = []
+    for name, ref in zip(scenarios, references, strict=True):
+        ok = isinstance(ref, (int, float, np.floating)) and not isinstance(ref, bool)
+        if not (ok and math.isfinite(ref) and ref > 0):
+            raise ValueError(
+                f"the reference cost of scenario {name!r} is {ref!r}; it must be a finite "
+                "number > 0"
+            )
+        values.append(float(ref))
+    return np.asarray(values)
+
+
+def aggregate_cost(
+    metrics: Mapping[str, np.ndarray],
+    weights: CostWeights | None = None,
+    aggregate: str = "mean",
+    references=None,
+) -> np.ndarray:
+    """Cost of candidates scored on S named scenarios (``metrics`` arrays of shape (..., S)).
+
+    - ``"mean"``: :func:`mean_cost`, the mean of the per-run costs.
+    - ``"normalized"``: the mean of the ratios cost_i / ref_i.
+    - ``"worst"``: the largest ratio cost_i / ref_i (minimax).
+
+    ``references`` are the S reference costs ref_i (finite, > 0), needed by the two ratio
+    aggregates: so that a scenario whose costs are thousands of times another's does not decide
+    the aggregate alone. Divergence orders candidates as in :func:`mean_cost`, on the ratio
+    scale: one that diverges on a fraction f > 0 of the scenarios costs ``C + (P - C) f``,
+    where C and P are the cap and the penalty divided by the smallest reference, more than any
+    ratio a capped run can reach.
+    """
+    check_aggregate(aggregate)
+    if aggregate == "mean":
+        return mean_cost(metrics, weights)
+    w = weights or CostWeights()
+    per_run = _scenario_costs(metrics, w)
+    if references is None:
+        raise ValueError(f"aggregate {aggregate!r} needs the scenarios' reference costs")
+    scale = 1.0 / check_references(references, [f"#{j}" for j in range(per_run.shape[-1])])
+    ratios = per_run * scale
+    value = ratios.mean(axis=-1) if aggregate == "normalized" else ratios.max(axis=-1)
+    top = scale.max()
+    fraction = np.asarray(metrics["diverged"], dtype=bool).mean(axis=-1)
+    ceiling, penalty = w.cap * top, w.diverged_penalty * top
+    return np.where(fraction > 0, ceiling + (penalty - ceiling) * fraction, value)

@@ -41,7 +41,10 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from wmr_gym.cost import AGGREGATES
+
     from . import (
+        aggregate,
         bench_optimizers,
         benchmark,
         bound,
@@ -59,9 +62,17 @@ def build_parser() -> argparse.ArgumentParser:
         description="Evaluate, benchmark and tune the wmr_gym controllers. "
         "With no command, runs the main job (see README).",
     )
+    parser.add_argument(
+        "--aggregate",
+        dest="main_aggregate",
+        default=None,
+        choices=AGGREGATES,
+        help="with no command: how the main job's two-scenario searches aggregate (default "
+        "mean; see tune --aggregate)",
+    )
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
     for command in (evaluate, perf, reproduce, tune, sweep, bench_optimizers, robustness, bound,
-                    benchmark, rl):  # fmt: skip
+                    benchmark, aggregate, rl):  # fmt: skip
         command.add_parser(sub)
     return parser
 
@@ -79,8 +90,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 args = build_parser().parse_args(argv)
                 if args.command is None:
-                    raise InputError("python -m tune: a command is required")
-                status = int(args.func(args) or 0)
+                    if args.main_aggregate is None:
+                        raise InputError("python -m tune: a command is required")
+                    from .main_job import run
+
+                    status = run(args.main_aggregate)
+                elif args.main_aggregate is not None:
+                    raise InputError(
+                        f"python -m tune: --aggregate before {args.command!r} is the main job's; "
+                        f"give it after the command"
+                    )
+                else:
+                    status = int(args.func(args) or 0)
         # a command that stopped on an interrupt after writing what it had ends as every
         # interrupted command does: the one line, last
         return interrupts.interrupted() if status == interrupts.INTERRUPTED_STATUS else status

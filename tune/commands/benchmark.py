@@ -9,6 +9,8 @@ import argparse
 import shlex
 from pathlib import Path
 
+from wmr_gym.cost import AGGREGATES
+
 from ..errors import InputError
 from ..files.lock import folder_lock
 from ..files.probe import probe_folder
@@ -35,6 +37,13 @@ def add_parser(sub) -> None:
         action="store_true",
         help="take the searches already finished in OUT/benchmark/cells/ instead of rerunning them",
     )
+    p.add_argument(
+        "--aggregate",
+        default="mean",
+        choices=AGGREGATES,
+        help="how the optimiser rows' searches aggregate the two paper scenarios' costs "
+        "(default mean; see tune --aggregate)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_executor_option(p)
     p.set_defaults(func=run)
@@ -53,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     command = "python -m tune benchmark" + (" --quick" if args.quick else "")
     command += " --resume" if args.resume else ""
     command += "" if args.executor == "local" else f" --executor {shlex.quote(args.executor)}"
+    if args.aggregate != "mean":
+        command += f" --aggregate {args.aggregate}"
     if args.out is not None:
         command += f" --out {shlex.quote(args.out)}"
     with folder_lock(out):
@@ -63,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
             executor=args.executor,
             progress=not args.no_progress,
             command=command,
+            aggregate=args.aggregate,
         )
     print(f"wrote {path}, {out / 'benchmark.csv'} and {out / FIGURES}/ in {wall:.0f} s")
     return 0

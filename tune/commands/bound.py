@@ -11,10 +11,11 @@ import json
 import wmr_gym
 
 from ..errors import InputError
+from ..files import bound_cache as cache_files
+from ..files.bound_cache import CACHE, KINDS
 from ..files.probe import probe_file, probe_folder
 from ..search.settings import PAPER_TORQUE_LIMIT
 from ..studies import bounds as bound_cache
-from ..studies.bounds import CACHE, KINDS
 from . import task
 from .args import positive_float
 
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise InputError(f"--window: {exc}") from None
     # a built-in scenario by its name, so that its cache file is the committed one
-    target = args.scenario if bound_cache.task_tag(scenario) == "" else scenario
+    target = args.scenario if cache_files.task_tag(scenario) == "" else scenario
     out = _probe_outputs(args, target, limit)
     bound_cache.require_casadi()
     solved = bound_cache.solve(target, limit, args.window)
@@ -96,14 +97,14 @@ def _probe_outputs(args: argparse.Namespace, target, limit: float):
         for name in (*(f"{kind}.csv" for kind in KINDS), "bound.png"):
             probe_file("--out", out / name)
     probe_folder("the bound cache", CACHE)
-    cache = bound_cache.cache_path(target, limit, window=args.window)
-    for path in (cache, bound_cache.torques_path(cache)):
+    cache = cache_files.cache_path(target, limit, window=args.window)
+    for path in (cache, cache_files.torques_path(cache)):
         probe_file("the bound cache", path)
     return out
 
 
 def _text(doc: dict, results: dict) -> str:
-    limit = bound_cache.number_tag(doc["torque_limit"])  # 0.3000004 is not shown as 0.3
+    limit = cache_files.number_tag(doc["torque_limit"])  # 0.3000004 is not shown as 0.3
     lines = [f"bounds on {doc['scenario']} at {limit} N m per wheel"]
     if "task" in doc:
         plant = doc["task"]["plant"]

@@ -7,12 +7,12 @@ import sys
 
 from ..files.probe import probe_folder
 from ..interrupts import INTERRUPTED_STATUS
-from ..studies.main_job import OUT, run_main_job, table_text
+from ..studies.main_job import DEFAULT_AGGREGATE, OUT, run_main_job, table_text
 
 
-def run() -> int:
+def run(aggregate: str = DEFAULT_AGGREGATE) -> int:
     probe_folder("the main job's output folder", OUT)
-    job = run_main_job(OUT)
+    job = run_main_job(OUT, aggregate=aggregate)
     if job.status == "interrupted":
         print(
             f"interrupted; {job.interrupted}/ holds the best so far and a checkpoint",

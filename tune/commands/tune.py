@@ -24,6 +24,7 @@ from pathlib import Path
 
 import wmr_gym
 from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.cost import AGGREGATES
 from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
 from wmr_gym.scenario_sets import SETS
 
@@ -97,6 +98,14 @@ def add_parser(sub) -> None:
         type=seed_arg("--set-seed"),
         default=None,
         help="the scenario set's seed (default 0)",
+    )
+    p.add_argument(
+        "--aggregate",
+        default="mean",
+        choices=AGGREGATES,
+        help="over the named scenarios: the mean cost, the mean of cost / reference "
+        "(normalized) or the largest cost / reference (worst); the reference is the cached "
+        "minimum-cost bound, else the start gains' cost",
     )
     p.add_argument(
         "--risk",
@@ -222,6 +231,7 @@ def config_from_args(args: argparse.Namespace) -> SearchConfig:
             control_period=args.control_period,
             robot=None if robot is None else robot.params,
             bounds=parse_bounds(args.bounds),
+            aggregate=args.aggregate,
             **robust,
         )
     except SettingError as exc:
@@ -346,14 +356,22 @@ def print_result(result: SearchResult, out: Path) -> None:
     for label, key in (("hand-tuned", "hand_tuned"), ("tuned", "best")):
         for name, m in s[key]["metrics"]["scenarios"].items():
             rows.append((label, name, m))
-    print(metrics_table(rows))
+    ratio = () if config.reference_records is None else (("ratio", "cost / ref", "{:.3g}"),)
+    print(metrics_table(rows, ratio))
+    if config.reference_records is not None:
+        print("\nreferences: " + reference_text(config.reference_records))
     print(
-        f"\ncost (mean over scenarios): hand-tuned {s['hand_tuned']['metrics']['cost']:.4g}, "
+        f"\ncost ({config.aggregate_label()}): hand-tuned {s['hand_tuned']['metrics']['cost']:.4g}, "
         f"tuned {s['best']['metrics']['cost']:.4g}"
     )
     print(f"written to {os.fspath(out)}/")
     if result.status == "interrupted":
         print("resume with the same options and --resume", file=sys.stderr)
+
+
+def reference_text(records: Mapping[str, dict]) -> str:
+    """``paper-origin 0.0004087 (bound), ...``: each scenario's reference cost and its source."""
+    return ", ".join(f"{n} {r['value']:.4g} ({r['source']})" for n, r in records.items())
 
 
 def format_held_out(scores: Mapping[str, dict], set_name: str) -> str:

@@ -45,6 +45,7 @@ def plot_convergence(
     *,
     hand_tuned_cost: float,
     title: str,
+    cost_label: str = "cost (mean over scenarios)",
 ) -> None:
     """convergence.png: best-so-far and per-generation median cost against evaluations (log
     cost axis), with the hand-tuned gains' cost as a dashed line."""
@@ -56,7 +57,7 @@ def plot_convergence(
     ax.axhline(hand_tuned_cost, color="k", ls="--", lw=1, label="hand-tuned (paper)")
     ax.set_yscale("log")
     ax.set_xlabel("evaluations")
-    ax.set_ylabel("cost (mean over scenarios)")
+    ax.set_ylabel(cost_label)
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)

@@ -52,7 +52,8 @@ def run(
         settings: any other :class:`~tune.search.settings.SearchConfig` field: ``torque_limit``
             [N m] (default 0.3, the paper's), ``seed``, ``popsize``, ``dt`` and
             ``control_period`` [s], ``bounds`` ``{gain: (low, high)}``, ``freeze``, ``start``,
-            ``weights``, ``scenario_set``, ``robot``...
+            ``weights``, ``scenario_set``, ``robot``, ``aggregate`` (``"mean"``,
+            ``"normalized"`` or ``"worst"``) and ``references`` ``{scenario: cost}``...
 
     Returns:
         The :class:`~tune.search.state.SearchResult`: ``best`` (the tuned Gains), ``summary``

@@ -31,7 +31,7 @@ import numpy as np
 import wmr_gym
 from wmr_gym import CostWeights, cost_from_metrics
 from wmr_gym.controllers import Gains, gains_class
-from wmr_gym.cost import parse_risk, risk_cost
+from wmr_gym.cost import aggregate_cost, check_aggregate, check_references, parse_risk, risk_cost
 
 from ..errors import SettingError
 from .executors import Executor, LocalExecutor
@@ -127,7 +127,11 @@ class Objective:
         control_period: the controller's sample period [s] (None: ``dt``).
         bounds: ``{name: (low, high)}`` boxes replacing those of the Gains ``BOUNDS``.
         risk: how the per-scenario costs aggregate (:func:`wmr_gym.cost.risk_cost`): ``"mean"``
-            or ``"cvar:A"``, the mean of the worst fraction A.
+            or ``"cvar:A"``, the mean of the worst fraction A (over a scenario set's variants).
+        aggregate: how the named scenarios' costs aggregate
+            (:func:`wmr_gym.cost.aggregate_cost`): ``"mean"``, ``"normalized"`` or ``"worst"``;
+            the two ratio aggregates need ``references``, one cost per scenario, and exclude a
+            risk other than the mean.
         executor: where the batched rollouts run (default: this process).
     """
 
@@ -144,6 +148,8 @@ class Objective:
         control_period: float | None = None,
         bounds: dict | None = None,
         risk: str = "mean",
+        aggregate: str = "mean",
+        references: Sequence[float] | None = None,
         executor: Executor | None = None,
     ) -> None:
         self.executor = executor if executor is not None else LocalExecutor()
@@ -156,6 +162,15 @@ class Objective:
             raise ValueError("at least one scenario is needed")
         for s in self.scenarios:
             wmr_gym.get_scenario(s)
+        self.aggregate = check_aggregate(aggregate)
+        self.references = None
+        if aggregate != "mean":
+            if risk != "mean":
+                raise ValueError(f"aggregate {aggregate!r} and risk {risk!r} exclude each other")
+            names = [s if isinstance(s, str) else s.name for s in self.scenarios]
+            if references is None:
+                raise ValueError(f"aggregate {aggregate!r} needs one reference cost per scenario")
+            self.references = check_references(references, names)
         self.torque_limit = torque_limit
         self.weights = weights or CostWeights()
         self.dt = dt
@@ -219,7 +234,11 @@ class Objective:
         ]
         return Evaluation(
             gains=g,
-            cost=risk_cost(metrics, self.weights, self.risk),
+            cost=(
+                risk_cost(metrics, self.weights, self.risk)
+                if self.references is None
+                else aggregate_cost(metrics, self.weights, self.aggregate, self.references)
+            ),
             scenario_cost=scenario_cost,
             metrics=metrics,
             objectives=np.stack([p.mean(axis=1) for p in parts], axis=1),

@@ -8,7 +8,6 @@ the folder removes, so no front of an earlier search stays beside its results); 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
 from wmr_gym.controllers import Gains
@@ -44,18 +43,24 @@ def summary_document(
         "wall_time_s": state.elapsed_s,
         "best": {
             "gains": best.to_dict(),
-            "metrics": _metrics_doc(state.best, config.scenario_names),
+            "metrics": _metrics_doc(state.best, config),
         },
         "at_bounds": at_bounds,
         "hand_tuned": {
             "gains": hand_tuned.to_dict(),
-            "metrics": _metrics_doc(hand_tuned_scores, config.scenario_names),
+            "metrics": _metrics_doc(hand_tuned_scores, config),
         },
     }
 
 
-def _metrics_doc(ev: Evaluation, scenarios: Sequence[str]) -> dict:
-    return {"cost": float(ev.cost[0]), "scenarios": ev.scenario_metrics(0, scenarios)}
+def _metrics_doc(ev: Evaluation, config: SearchConfig) -> dict:
+    """The aggregate cost and each scenario's metrics; with a ratio aggregate, each scenario's
+    ``ratio``, its cost over its reference (``settings.references``)."""
+    scenarios = ev.scenario_metrics(0, config.scenario_names)
+    if config.reference_records is not None:
+        for name, entry in scenarios.items():
+            entry["ratio"] = entry["cost"] / config.reference_records[name]["value"]
+    return {"cost": float(ev.cost[0]), "scenarios": scenarios}
 
 
 def write_outputs(out: Path, result: SearchResult, objective: Objective) -> None:
@@ -77,6 +82,7 @@ def write_outputs(out: Path, result: SearchResult, objective: Objective) -> None
         state.history,
         hand_tuned_cost=float(hand.cost[0]),
         title=title,
+        cost_label=f"cost ({config.aggregate_label()})",
     )
     if state.archive is None:
         for stale in PARETO_FILES:  # of an earlier nsga2 run into this folder

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 
 from wmr_gym import SCENARIOS, CostWeights, RobotParams, Scenario, ScenarioSet
 from wmr_gym.controllers import CONTROLLERS, gains_class
-from wmr_gym.cost import parse_risk
+from wmr_gym.cost import AGGREGATE_LABELS, check_aggregate, parse_risk
 from wmr_gym.scenario_records import scenario_record
 from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
 from wmr_gym.scenario_sets import SETS
@@ -27,6 +27,7 @@ from ..errors import SettingError
 from .executors import Executor
 from .objective import Objective, free_gains
 from .optimizers import OPTIMIZERS, SIGMA0, default_popsize, min_popsize
+from .references import reference_costs
 
 PAPER_SCENARIOS = ("paper-origin", "paper-offset")
 DEFAULT_BUDGET = 1500
@@ -47,6 +48,14 @@ def _checked(setting: str, check, *args):
         return check(setting, *args)
     except ValueError as exc:
         raise SettingError(setting, str(exc).removeprefix(f"{setting} ")) from None
+
+
+def _prefixed(prefix: str, function, *args, **kwargs):
+    """``function(*args, **kwargs)``, its ValueError's message after ``prefix``."""
+    try:
+        return function(*args, **kwargs)
+    except ValueError as exc:
+        raise ValueError(prefix + str(exc)) from None
 
 
 def _known(setting: str, value, allowed) -> None:
@@ -83,7 +92,15 @@ class SearchConfig:
             training split (seed ``set_seed``) instead of named scenarios.
         variants: how many training variants.
         set_seed: the scenario set's seed.
-        risk: ``"mean"`` or ``"cvar:A"`` (:func:`wmr_gym.cost.risk_cost`).
+        risk: ``"mean"`` or ``"cvar:A"`` (:func:`wmr_gym.cost.risk_cost`), over a scenario
+            set's variants.
+        aggregate: how the named scenarios' costs become one (:func:`wmr_gym.cost.aggregate_cost`):
+            ``"mean"`` of the costs, ``"normalized"`` (the mean of cost_i / ref_i) or ``"worst"``
+            (the largest cost_i / ref_i).
+        references: ``{scenario: ref}`` reference costs given for the two ratio aggregates; the
+            other scenarios' are found by :func:`tune.search.references.reference_costs` (the
+            cached bound, else the start gains' cost). The ones used, and where each came from,
+            are :attr:`reference_records`.
     """
 
     controller: str
@@ -105,6 +122,9 @@ class SearchConfig:
     variants: int = DEFAULT_VARIANTS
     set_seed: int = 0
     risk: str = "mean"
+    aggregate: str = "mean"
+    references: dict | None = None
+    reference_records: dict | None = field(default=None, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         def fill(name: str, value) -> None:
@@ -141,6 +161,7 @@ class SearchConfig:
         if self.bounds is not None:
             fill("bounds", {k: tuple(v) for k, v in dict(self.bounds).items()})
             _checked("bounds", lambda name, b: cls.box(b), self.bounds)
+        self._check_aggregate()
         _checked("seed", seed_value, self.seed)
         if self.popsize is None:
             fill("popsize", default_popsize(self.optimizer, n_free))
@@ -168,6 +189,52 @@ class SearchConfig:
                 f"{self.budget} is below one generation ({self.popsize} evaluations); raise the "
                 "budget or lower the population size",
             )
+
+    def _check_aggregate(self) -> None:
+        """The aggregate, and the reference costs of the ratio aggregates, found here (once the
+        other settings are checked: the start gains' cost may be one)."""
+        _checked("aggregate", lambda name, a: check_aggregate(a), self.aggregate)
+        if self.aggregate == "mean":
+            if self.references is not None:
+                raise SettingError("references", "go with aggregate normalized or worst, not mean")
+            return
+        if self.scenario_set is not None:
+            raise SettingError(
+                "aggregate",
+                f"{self.aggregate} goes with named scenarios; over a scenario set's variants the "
+                "risk measure aggregates",
+            )
+        if self.references is not None and not isinstance(self.references, dict):
+            raise SettingError(
+                "references", f"must be a dict {{scenario: cost}}, got {self.references!r}"
+            )
+        records = _checked(
+            "aggregate",
+            lambda name, tasks: _prefixed(
+                f"{self.aggregate}: ",
+                reference_costs,
+                tasks,
+                self.controller,
+                start=gains_class(self.controller).from_dict(self.start),
+                torque_limit=self.torque_limit,
+                weights=self.weights,
+                dt=self.dt,
+                control_period=self.control_period,
+                given=self.references,
+            ),
+            self.tasks(),
+        )
+        object.__setattr__(self, "reference_records", records)
+
+    def aggregate_label(self) -> str:
+        """What the search's cost is, for tables and figures."""
+        return AGGREGATE_LABELS[self.aggregate]
+
+    def reference_values(self) -> tuple[float, ...] | None:
+        """The reference costs in the scenarios' order (None for the mean)."""
+        if self.reference_records is None:
+            return None
+        return tuple(self.reference_records[n]["value"] for n in self.scenario_names)
 
     def _named_scenarios(self) -> tuple[str | Scenario, ...]:
         given = tuple(self.scenarios)
@@ -232,6 +299,8 @@ class SearchConfig:
             control_period=self.control_period,
             bounds=self.bounds,
             risk=self.risk,
+            aggregate=self.aggregate,
+            references=self.reference_values(),
             executor=executor,
         )
 
@@ -267,6 +336,9 @@ class SearchConfig:
                 "seed": self.set_seed,
                 "risk": self.risk,
             }
+        if self.aggregate != "mean":
+            doc["aggregate"] = self.aggregate
+            doc["references"] = self.reference_records
         if self.optimizer == "cmaes":
             doc["sigma0"] = SIGMA0
         if self.optimizer == "nsga2":

@@ -16,7 +16,8 @@ and, for robust tuning instead of ``scenarios``: ``scenario_set`` (a set's name)
 path of one's own: ``robot = "robot.toml"`` (a robot file; its torque_limit applies unless
 ``torque_limit`` is given) and ``path = "waypoints.csv"`` with ``speed = 0.5`` [m/s] for
 waypoints (the cell's scenario, after any ``scenarios`` given), both relative to the spec's
-folder. Each cell's
+folder. ``aggregate`` (``"mean"``, the default, ``"normalized"`` or ``"worst"``) is how a cell's
+named scenarios' costs become one (:func:`wmr_gym.cost.aggregate_cost`). Each cell's
 settings are checked exactly as ``python -m tune tune`` checks its command line
 (:class:`tune.search.settings.SearchConfig`), so a cell is the search that command would run.
 A grid of more than :data:`MAX_CELLS` cells is refused.
@@ -67,6 +68,7 @@ AXES: dict[str, tuple[str, object]] = {
     "variants": (_INT, DEFAULT_VARIANTS),
     "set_seed": (_INT, 0),
     "risk": (_TEXT, "mean"),
+    "aggregate": (_TEXT, None),
     "torque_limit": (_NUMBER_OR_NONE, PAPER_TORQUE_LIMIT),
     "budget": (_INT, DEFAULT_BUDGET),
     "popsize": (_INT, None),

@@ -22,13 +22,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from wmr_gym.controllers import CONTROLLERS, gains_class
+from wmr_gym.cost import AGGREGATE_LABELS
 
+from ..files import bound_cache
 from ..files.writers import write_text
 from ..report.tables import gains_table, metrics_table
 from ..search.loop import run_search
 from ..search.objective import Objective
 from ..search.settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
-from . import bounds as bound_cache
 
 OUT = Path("results") / "latest"
 SEED = 0
@@ -78,24 +79,47 @@ class MainJob:
     wall_s: float
     status: str = "complete"
     interrupted: Path | None = None
+    aggregate: str = "mean"
 
 
-def search_config(controller: str, scenarios: tuple[str, ...], budget: int) -> SearchConfig:
+# How the 'tuned' search aggregates the two scenarios' costs by default. Measured by
+# ``python -m tune aggregate`` (results/aggregate.md): "normalized" and "worst" trade paper-offset's
+# cost ratio (about 1.0x -> 2.1x the bound) for paper-origin's (about 13x -> 2.1x), which is no
+# free gain, so the mean stays the default.
+DEFAULT_AGGREGATE = "mean"
+
+
+def search_config(
+    controller: str, scenarios: tuple[str, ...], budget: int, aggregate: str = "mean"
+) -> SearchConfig:
     """One of the main job's searches."""
-    return SearchConfig(controller=controller, scenarios=scenarios, budget=budget, seed=SEED)
+    return SearchConfig(
+        controller=controller, scenarios=scenarios, budget=budget, seed=SEED, aggregate=aggregate
+    )
 
 
-def run_main_job(out: Path = OUT, budgets: Budgets = Budgets(), progress: bool = True) -> MainJob:
+def run_main_job(
+    out: Path = OUT,
+    budgets: Budgets = Budgets(),
+    progress: bool = True,
+    aggregate: str = DEFAULT_AGGREGATE,
+) -> MainJob:
     """Run the four searches, score every gain set and write ``out/table.md`` (once all are
-    complete); the searches' folders are ``out/<controller>[-paper-origin]``. (The command
-    line probes ``out`` before calling this.)"""
+    complete); the searches' folders are ``out/<controller>[-paper-origin]``. ``aggregate`` is
+    how the two-scenario searches aggregate (:func:`wmr_gym.cost.aggregate_cost`; the
+    paper-origin searches have one scenario, and aggregate by the mean). (The command line
+    probes ``out`` before calling this.)"""
     t0 = time.perf_counter()
     bounds = {name: bound_cache.cached(name, PAPER_TORQUE_LIMIT) for name in PAPER_SCENARIOS}
-    job = MainJob(budgets, bounds, [], 0.0)
+    job = MainJob(budgets, bounds, [], 0.0, aggregate=aggregate)
     for controller in CONTROLLERS:
         section = Section(controller, [("hand-tuned", gains_class(controller).paper().to_dict())])
         runs = [
-            ("tuned", search_config(controller, PAPER_SCENARIOS, budgets.main), controller),
+            (
+                "tuned",
+                search_config(controller, PAPER_SCENARIOS, budgets.main, aggregate),
+                controller,
+            ),
             (
                 "tuned on paper-origin",
                 search_config(controller, ("paper-origin",), budgets.origin),
@@ -168,7 +192,8 @@ def _bound_lines(bounds: dict) -> str:
 def heading(job: MainJob) -> str:
     return (
         f"CMA-ES, seed {SEED}, per-wheel torque limit {PAPER_TORQUE_LIMIT} N m, dt = 1 ms; "
-        f"'tuned': {job.budgets.main} evaluations on {' + '.join(PAPER_SCENARIOS)} (mean cost), "
+        f"'tuned': {job.budgets.main} evaluations on {' + '.join(PAPER_SCENARIOS)} "
+        f"({'mean cost' if job.aggregate == 'mean' else AGGREGATE_LABELS[job.aggregate]}), "
         f"'tuned on paper-origin': {job.budgets.origin} evaluations on paper-origin. "
         f"Every gain set scored on both scenarios. Wall time {job.wall_s:.1f} s."
     )

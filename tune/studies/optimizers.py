@@ -30,11 +30,13 @@ def optimizer_sweep(
     budget: int,
     scenarios: Sequence[str] = PAPER_SCENARIOS,
     torque_limit: float | None = PAPER_TORQUE_LIMIT,
+    aggregate: str = "mean",
 ) -> dict:
     """Searches of the main job's kind as a sweep spec (:mod:`tune.search.sweep_spec`):
     controllers x optimizers x seeds, each optimiser at its default population size, from the
-    paper's gains, on the mean cost over ``scenarios``. ``bench-optimizers`` and the benchmark
-    both run this sweep."""
+    paper's gains, on the ``aggregate`` of the costs over ``scenarios`` (the mean by default).
+    ``bench-optimizers`` and the benchmark both run this sweep."""
+    given = {} if aggregate == "mean" else {"aggregate": aggregate}  # mean: the cells of before
     return {
         "controller": list(controllers),
         "optimizer": list(optimizers),
@@ -42,6 +44,7 @@ def optimizer_sweep(
         "scenarios": "+".join(scenarios),
         "torque_limit": "none" if torque_limit is None else torque_limit,
         "budget": budget,
+        **given,
     }
 
 

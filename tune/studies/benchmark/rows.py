@@ -18,13 +18,13 @@ import numpy as np
 import wmr_gym
 from wmr_gym.controllers import CONTROLLERS, gains_class
 
+from ...files import bound_cache
 from ...search.executors import Executor
 from ...search.loop import run_search
 from ...search.pareto import knee_index, non_dominated
 from ...search.settings import PAPER_TORQUE_LIMIT
 from ...search.sweep import run_sweep
 from ...search.sweep_spec import Cell, expand
-from .. import bounds as bound_cache
 from ..optimizers import optimizer_sweep
 from ..robustness import RISK as ROBUST_RISK
 from . import plan
@@ -99,10 +99,14 @@ def _median_wall(records: Sequence[dict]) -> float:
     return float(np.median([r["seconds"] for r in records]))
 
 
-def search_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
+def search_rows(sizes: plan.Sizes, run: SearchRunner, aggregate: str = "mean") -> list[Row]:
     """Per controller and optimiser, ``sizes.seeds`` searches at ``sizes.budget`` evaluations on
-    the mean cost over both paper scenarios."""
-    cells = expand(optimizer_sweep(CONTROLLERS, plan.OPTIMIZERS, range(sizes.seeds), sizes.budget))
+    the ``aggregate`` of the costs over both paper scenarios (:func:`wmr_gym.cost.aggregate_cost`)."""
+    spec = optimizer_sweep(
+        CONTROLLERS, plan.OPTIMIZERS, range(sizes.seeds), sizes.budget, aggregate=aggregate
+    )
+    cells = expand(spec)
+    on = "" if aggregate == "mean" else f", {aggregate} ratio"
     records = run(cells)
     grouped: dict[tuple[str, str], list[dict]] = {}
     for cell, record in zip(cells, records, strict=True):
@@ -110,7 +114,7 @@ def search_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
     return [
         Row(
             f"{controller}-{optimizer}",
-            f"{controller}, {OPTIMIZER_NAMES[optimizer]} (median of {sizes.seeds} seeds)",
+            f"{controller}, {OPTIMIZER_NAMES[optimizer]}{on} (median of {sizes.seeds} seeds)",
             controller,
             "gains",
             tuple(r["best_gains"] for r in mine),

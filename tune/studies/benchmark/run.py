@@ -31,18 +31,20 @@ def run_benchmark(
     executor: str = "local",
     progress: bool = True,
     command: str = "python -m tune benchmark",
+    aggregate: str = "mean",
 ) -> tuple[Path, float]:
     """Regenerate the benchmark into ``out`` (the quick sizes with ``quick``; with ``resume``
     the searches already recorded in ``out/benchmark/cells/`` are taken, not rerun); the
     searches run on ``executor`` (``--executor``'s text). ``command`` is what the report says
-    generated it. Returns the report's path and the wall time [s] of the searches and the
+    generated it. ``aggregate`` is how the optimiser rows' searches aggregate the two paper
+    scenarios' costs (:func:`wmr_gym.cost.aggregate_cost`). Returns the report's path and the wall time [s] of the searches and the
     scoring. (The command line probes and locks ``out``.)"""
     (out / FIGURES).mkdir(parents=True, exist_ok=True)
     sizes = plan.sizes(quick)
     t0 = time.perf_counter()
     with open_executor(executor) as engine:
         runner = rows.sweep_runner(engine, out / SEARCHES, resume=resume, progress=progress)
-        table_rows = rows.paper_rows() + rows.search_rows(sizes, runner)
+        table_rows = rows.paper_rows() + rows.search_rows(sizes, runner, aggregate)
         table_rows += rows.origin_rows(sizes, runner)
         table_rows += rows.knee_rows(sizes, engine, progress)
         robust, nominal = rows.robust_rows(sizes, runner)
