@@ -26,12 +26,11 @@ import numpy as np
 
 from wmr_gym import CostWeights, Scenario
 from wmr_gym.controllers import Gains
+from wmr_gym.cost import check_references
 
 from ..files import bound_cache
 from ..files.bound_cache import scenario_name
 from .objective import Objective
-
-SOURCES = ("given", "bound", "start")
 
 
 def bound_applies(
@@ -99,17 +98,13 @@ def reference_costs(
             found[scenario_name(task)] = {"source": "start", "value": cost}
     for name in names:
         record = found[name]
-        value = record["value"]
-        number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not (number and math.isfinite(value) and value > 0):
-            if record["source"] == "start" and not math.isfinite(value):
-                detail = "not finite: the start gains diverge there"
-            else:
-                detail = repr(value) if number and math.isfinite(value) else "not finite"
+        if record["source"] == "start" and not math.isfinite(record["value"]):
             raise ValueError(
-                f"the reference cost of scenario {name!r} ({record['source']}) is {detail}; a "
-                "ratio needs a finite reference > 0 (give other start gains, cache the bound "
-                "with python -m tune bound, or aggregate by mean)"
+                f"the reference cost of scenario {name!r} (start) is not finite: the start gains "
+                "diverge there; give other start gains, cache the bound with python -m tune "
+                "bound, or aggregate by mean"
             )
-        record["value"] = float(value)
+    values = check_references([found[n]["value"] for n in names], names)
+    for name, value in zip(names, values, strict=True):
+        found[name]["value"] = float(value)
     return {name: found[name] for name in names}

@@ -50,14 +50,6 @@ def _checked(setting: str, check, *args):
         raise SettingError(setting, str(exc).removeprefix(f"{setting} ")) from None
 
 
-def _prefixed(prefix: str, function, *args, **kwargs):
-    """``function(*args, **kwargs)``, its ValueError's message after ``prefix``."""
-    try:
-        return function(*args, **kwargs)
-    except ValueError as exc:
-        raise ValueError(prefix + str(exc)) from None
-
-
 def _known(setting: str, value, allowed) -> None:
     if not (isinstance(value, str) and value in allowed):
         raise SettingError(setting, f"{value!r} is unknown; allowed: {', '.join(allowed)}")
@@ -208,12 +200,9 @@ class SearchConfig:
             raise SettingError(
                 "references", f"must be a dict {{scenario: cost}}, got {self.references!r}"
             )
-        records = _checked(
-            "aggregate",
-            lambda name, tasks: _prefixed(
-                f"{self.aggregate}: ",
-                reference_costs,
-                tasks,
+        try:
+            records = reference_costs(
+                self.tasks(),
                 self.controller,
                 start=gains_class(self.controller).from_dict(self.start),
                 torque_limit=self.torque_limit,
@@ -221,9 +210,9 @@ class SearchConfig:
                 dt=self.dt,
                 control_period=self.control_period,
                 given=self.references,
-            ),
-            self.tasks(),
-        )
+            )
+        except ValueError as exc:
+            raise SettingError("aggregate", f"{self.aggregate}: {exc}") from None
         object.__setattr__(self, "reference_records", records)
 
     def aggregate_label(self) -> str:

@@ -277,17 +277,18 @@ def plot(path, fronts: list[Front]) -> None:
 
 def document(fronts: list[Front]) -> dict:
     """``results/aggregate.json``: every point."""
-    return {
-        f.controller: [
+    doc = {}
+    for f in fronts:
+        front = f.front()
+        doc[f.controller] = [
             {
                 "label": p.label,
                 "kind": p.kind,
                 "gains": p.gains,
                 "ratios": {"paper-origin": p.ratios[0], "paper-offset": p.ratios[1]},
-                "on_front": any(q is p for q in f.front()),
+                "on_front": any(q is p for q in front),
                 "seconds": p.seconds,
             }
             for p in f.points
         ]
-        for f in fronts
-    }
+    return doc
