@@ -183,6 +183,19 @@ def check_own_path_tuning_example(ns: dict, printed: str, made: list) -> None:
     assert float(wmr_gym.cost_from_metrics(fresh.metrics)) == pytest.approx(tuned, rel=1e-12)
 
 
+def check_identification_example(ns: dict, printed: str, made: list) -> None:
+    # the robot the example chose is recovered, from the log of its excitation alone
+    result = ns["result"]
+    assert result.unidentifiable == ()
+    assert result.params.mass == pytest.approx(0.6, rel=0.01)
+    assert result.params.inertia == pytest.approx(5e-4, rel=0.01)
+    assert result.params.com_offset == pytest.approx(0.03, rel=0.01)
+    assert result.realism.viscous == pytest.approx(5e-5, rel=0.01)
+    assert result.realism.coulomb == pytest.approx(2e-3, rel=0.01)
+    assert 0 < result.stderr["inertia"] < 5e-6
+    assert str(result.params) in printed
+
+
 CHECKS = {
     ("README.md", 0): check_python_tuning_example,
     ("README.md", 1): check_evaluation_example,
@@ -192,6 +205,7 @@ CHECKS = {
     ("docs/own-robot.md", 0): check_control_loop_example,
     ("docs/own-robot.md", 1): check_own_path_tuning_example,
     ("docs/rl.md", 0): check_policy_example,
+    ("docs/identification.md", 0): check_identification_example,
 }
 NEEDS_RL = {("README.md", 2)}
 

@@ -6,6 +6,7 @@ from .control_loop import Controller
 from .controllers import BacksteppingGains, Gains, PIDGains, design_pid
 from .cost import CostWeights, cost_from_metrics, mean_cost
 from .dynamics import jacobian, linearize
+from .identification import Identification, identify
 from .metrics import compute_metrics
 from .params import RobotParams
 from .realism import Realism
@@ -32,6 +33,7 @@ __all__ = [
     "CostWeights",
     "FigureEightReference",
     "Gains",
+    "Identification",
     "LineReference",
     "PIDGains",
     "PathReference",
@@ -48,6 +50,7 @@ __all__ = [
     "mean_cost",
     "design_pid",
     "get_scenario",
+    "identify",
     "jacobian",
     "linearize",
     "load_robot",

@@ -180,3 +180,35 @@ def load_robot(path: str | os.PathLike[str]) -> Robot:
         realism=_realism(tables.source, tables.realism),
         source=tables.source,
     )
+
+
+def robot_toml(robot: Robot, comment: str = "") -> str:
+    """The robot file of ``robot`` (:func:`load_robot` reads it back to an equal record): its
+    parameters, its torque limit if given, and the realism options that differ from the
+    defaults. ``comment`` lines head the file."""
+    lines = [f"# {line}" if line else "#" for line in comment.splitlines()]
+    lines.append("[robot]")
+    for name, value in dataclasses.asdict(robot.params).items():
+        lines.append(f"{name} = {value!r}")
+    if robot.torque_limit_given:
+        limit = '"none"' if robot.torque_limit is None else repr(robot.torque_limit)
+        lines.append(f"torque_limit = {limit}")
+    default = Realism()
+    changed = {
+        f.name: getattr(robot.realism, f.name)
+        for f in dataclasses.fields(Realism)
+        if getattr(robot.realism, f.name) != getattr(default, f.name)
+    }
+    if changed:
+        lines += ["", "[realism]"]
+        for name, value in changed.items():
+            if value is None:
+                shown = '"none"'
+            elif isinstance(value, tuple):
+                shown = "[" + ", ".join(repr(v) for v in value) + "]"
+            elif isinstance(value, str):
+                shown = f'"{value}"'
+            else:
+                shown = repr(value)
+            lines.append(f"{name} = {shown}")
+    return "\n".join(lines) + "\n"

@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
         benchmark,
         bound,
         evaluate,
+        excite,
+        identify,
         perf,
         reproduce,
         rl,
@@ -72,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
     for command in (evaluate, perf, reproduce, tune, sweep, bench_optimizers, robustness, bound,
-                    benchmark, aggregate, rl):  # fmt: skip
+                    benchmark, aggregate, excite, identify, rl):  # fmt: skip
         command.add_parser(sub)
     return parser
 

@@ -3,7 +3,6 @@ samples [s, m, m]). Every problem is one InputError line that names the file's l
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import re
@@ -17,7 +16,7 @@ from wmr_gym.references import PathReference
 from wmr_gym.robot_file import Robot
 
 from ..errors import InputError
-from .text import read_text
+from .csv_table import read_table
 
 MAX_PATH_FILE_BYTES = 50_000_000  # about a million samples
 MIN_POINTS = 3
@@ -43,46 +42,18 @@ def load_path_csv(path: str | os.PathLike) -> PathFile:
     """The rows of a path CSV, checked: a known header, at least three rows, every cell a finite
     number, ``t`` strictly increasing and no point repeating the one before it."""
     name = repr(os.fspath(path))
-    text = read_text(path, "path", MAX_PATH_FILE_BYTES)
-    rows = [
-        (number, row)
-        for number, row in enumerate(csv.reader(text.splitlines()), start=1)
-        if row and any(cell.strip() for cell in row)
-    ]
-    if not rows:
-        raise InputError(f"path file {name} is empty; it needs a header x,y or t,x,y")
-    header = tuple(cell.strip().lower() for cell in rows[0][1])
-    if header not in HEADERS:
-        raise InputError(
-            f"path file {name}: line {rows[0][0]} is {','.join(rows[0][1])!r}; the header must be "
-            "x,y or t,x,y"
-        )
-    body = rows[1:]
-    if len(body) < MIN_POINTS:
-        raise InputError(
-            f"path file {name} has {len(body)} rows; a path needs at least {MIN_POINTS}"
-        )
-    values = np.empty((len(body), len(header)))
-    for i, (number, row) in enumerate(body):
-        if len(row) != len(header):
+
+    def check_header(header: tuple[str, ...], line: int, text: str) -> None:
+        if not header:
+            raise InputError(f"path file {name} is empty; it needs a header x,y or t,x,y")
+        if header not in HEADERS:
             raise InputError(
-                f"path file {name}: line {number} has {len(row)} cells; the header has {len(header)}"
+                f"path file {name}: line {line} is {text!r}; the header must be x,y or t,x,y"
             )
-        for j, cell in enumerate(row):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise InputError(
-                    f"path file {name}: line {number}, column {header[j]} is {cell.strip()!r}, "
-                    "not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise InputError(
-                    f"path file {name}: line {number}, column {header[j]} is {cell.strip()}, not a "
-                    "finite number"
-                )
-            values[i, j] = value
-    lines = tuple(number for number, _ in body)
+
+    header, values, lines = read_table(
+        path, "path", MAX_PATH_FILE_BYTES, check_header, MIN_POINTS, "a path needs at least"
+    )
     t = values[:, 0] if header[0] == "t" else None
     xy = values[:, -2:]
     if t is not None:
