@@ -144,15 +144,7 @@ def excitation(
         u1 = scale[0] * sum_shape + levels[2] * rising - levels[3] * falling + levels[0] * ramp
         u2 = scale[1] * difference_shape + levels[1] * ramp
         tau = np.column_stack([0.5 * (u1 + u2), 0.5 * (u1 - u2)])  # eq. (30, 31)
-        scenario = Scenario(
-            "excitation",
-            LineReference(),
-            (0.0, 0.0, 0.0),
-            duration=n * dt,
-            plant=params,
-            realism=guess,
-        )
-        return tau, replay_torques(scenario, tau, dt=dt).data
+        return tau, simulate(tau)
 
     def level(rows: np.ndarray) -> np.ndarray:
         # The centripetal term m a omega^2 of eq. (9) pushes v forward whatever the turn's
