@@ -263,25 +263,22 @@ def write_log_csv(path, log):
     np.savetxt(path, rows, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
 
 
+def identify_cli(log_file, *options: str) -> int:
+    """``python -m tune identify`` on a log of the test robot (r = 0.025 m, L = 0.3 m)."""
+    from tune.commands import main
+
+    return main(
+        ["identify", str(log_file), "--wheel-radius", "0.025", "--track-width", "0.3", *options]
+    )
+
+
 def test_the_command_line_round_trip_into_tune(sequence, tmp_path, capsys):
     from tune.commands import main
 
     log_file = tmp_path / "log.csv"
     write_log_csv(log_file, make_log(sequence, "coulomb", noise=True))
     robot_file = tmp_path / "identified.toml"
-    rc = main(
-        [
-            "identify",
-            str(log_file),
-            "--wheel-radius",
-            "0.025",
-            "--track-width",
-            "0.3",
-            "--robot-out",
-            str(robot_file),
-            "--json",
-        ]
-    )
+    rc = identify_cli(log_file, "--robot-out", str(robot_file), "--json")
     assert rc == 0
     record = json.loads(capsys.readouterr().out)
     assert set(record) >= {"params", "friction", "stderr", "unidentifiable", "fit"}
@@ -334,25 +331,13 @@ def nan_cell(line, index):
     ],
 )
 def test_the_command_line_refuses_a_bad_log_file(sequence, tmp_path, capsys, edit, fragment):
-    from tune.commands import main
 
     log_file = tmp_path / "log.csv"
     write_log_csv(log_file, make_log(sequence, "none"))
     lines = log_file.read_text().splitlines()
     log_file.write_text("\n".join(edit(lines)) + "\n")
     out = tmp_path / "robot.toml"
-    rc = main(
-        [
-            "identify",
-            str(log_file),
-            "--wheel-radius",
-            "0.025",
-            "--track-width",
-            "0.3",
-            "--robot-out",
-            str(out),
-        ]
-    )
+    rc = identify_cli(log_file, "--robot-out", str(out))
     assert rc == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and fragment in err, err

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernel import COLUMN
 from .params import RobotParams
 from .realism import Realism
 from .references import LineReference
@@ -108,8 +109,6 @@ def excitation(
     n = whole_steps("duration", duration, dt)
     t = np.arange(n) * dt
     sum_shape, difference_shape = _multisines(t, n * dt, np.random.default_rng(seed))
-
-    from .kernel import COLUMN
 
     ramp = _taper(t, n * dt, RAMP)
     plateau = ramp == 1.0

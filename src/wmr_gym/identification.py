@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from .kernel import COLUMN
 from .params import RobotParams
 from .realism import Realism
 from .references import LineReference
@@ -320,13 +321,10 @@ class _Problem:
         edge = self.window // 2
         fit = slice(edge, self.split - edge)
         y1, y2 = u1[fit] / r, half * u2[fit] / r
-        s1, s2 = max(float(np.std(y1)), 1e-300), max(float(np.std(y2)), 1e-300)
-        a = np.vstack(
-            [
-                np.column_stack([c[fit] for c, k in zip(row1, keep, strict=True) if k]) / s1,
-                np.column_stack([c[fit] for c, k in zip(row2, keep, strict=True) if k]) / s2,
-            ]
-        )
+        a1 = np.column_stack([c[fit] for c, k in zip(row1, keep, strict=True) if k])
+        a2 = np.column_stack([c[fit] for c, k in zip(row2, keep, strict=True) if k])
+        s1, s2 = _row_scale(y1, a1), _row_scale(y2, a2)
+        a = np.vstack([a1 / s1, a2 / s2])
         y = np.concatenate([y1 / s1, y2 / s2])
         norms = np.linalg.norm(a, axis=0)
         scaled = a / np.where(norms > 0, norms, 1.0)
@@ -398,8 +396,6 @@ class _Problem:
         errors (from the Jacobian at the optimum, the residuals' variance)."""
         from scipy.optimize import least_squares
         from scipy.sparse import lil_matrix
-
-        from .kernel import COLUMN
 
         names = [p for p in PARAMETERS if p in free]
         logged = {"mass", "inertia"}  # positive: fitted as logarithms
@@ -495,8 +491,6 @@ class _Problem:
     def held_out_fit(self, values: dict[str, float]) -> dict[str, float | None]:
         """NRMSE fit [%] of the replayed held-out tail, from its smoothed initial speeds and its
         first logged posture."""
-        from .kernel import COLUMN
-
         log, a, b = self.log, self.split, self.log.size - 1
         posture = tuple(log.posture[a]) if log.posture is not None else (0.0, 0.0, 0.0)
         rows = self._replay(values, a, b, float(self.v_s[a]), float(self.w_s[a]), posture)
@@ -513,6 +507,17 @@ class _Problem:
             error = float(np.linalg.norm(y - rows[:, getattr(COLUMN, name)]))
             fit[name] = 100.0 * (1.0 - error / spread)
         return fit
+
+
+def _row_scale(y: np.ndarray, a: np.ndarray) -> float:
+    """What a row of eq. (9) is divided by, so that both rows weigh alike: its torque side's
+    spread, or, for a row with no torque (a log that never turns has tau_R - tau_L = 0), its
+    regressor's; 1 for a row of zeros."""
+    spread = float(np.std(y))
+    if spread > 0:
+        return spread
+    size = float(np.sqrt(np.mean(a**2)))
+    return size if size > 0 else 1.0
 
 
 def _physical(values: dict[str, float]) -> bool:

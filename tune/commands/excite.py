@@ -53,12 +53,12 @@ def run(args: argparse.Namespace) -> int:
     if limit is None:
         raise InputError("excite: --torque-limit none: an excitation needs a finite torque limit")
     probe_file("--out", args.out)
-    from wmr_gym import Robot, RobotParams
+    from wmr_gym import RobotParams
     from wmr_gym.excitation import excitation
 
     from ..files.writers import write_csv
 
-    guess = robot if robot is not None else Robot(params=RobotParams.paper())
+    guess = robot if robot is not None else RobotParams.paper()
     try:
         ex = excitation(
             guess,

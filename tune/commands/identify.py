@@ -6,12 +6,12 @@ from __future__ import annotations
 import argparse
 import json
 
+from wmr_gym.identification import FRICTION_MODELS
+
 from ..errors import InputError
 from ..files.probe import probe_file
 from .args import positive_float
 from .task import robot_of
-
-FRICTION_MODELS = ("none", "viscous", "coulomb")  # wmr_gym.identification.FRICTION_MODELS
 
 
 def _fraction(text: str) -> float:
