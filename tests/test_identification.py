@@ -145,9 +145,30 @@ def test_noisy_recovery_within_three_percent_and_three_standard_errors(sequence,
         assert abs(value / truth[name] - 1) < 0.03, (name, value, truth[name])
         assert abs(value - truth[name]) < 3 * result.stderr[name], (name, value, result.stderr)
     assert result.fit["v"] >= 95 and result.fit["omega"] >= 95, result.fit
-    # the noise estimate is the noise the test added
-    assert result.noise["v"] == pytest.approx(NOISE[3], rel=0.1)
-    assert result.noise["omega"] == pytest.approx(NOISE[4], rel=0.1)
+    # the noise estimate is the noise the test added, on every channel, and the identified
+    # robot's sensors have it
+    for j, name in enumerate(("x", "y", "theta", "v", "omega")):
+        assert result.noise[name] == pytest.approx(NOISE[j], rel=0.1), name
+        assert result.realism.sensor_noise[j] == result.noise[name]
+
+
+def test_the_equation_error_alone_is_biased_on_friction(sequence):
+    # why the output error is the estimate: on a noise-free log the first step's filtered
+    # derivatives miss the friction by more than the output error misses anything
+    result = run_identify(make_log(sequence, "coulomb"))
+    truth = truth_values("coulomb")
+    first = max(abs(result.equation_error[p] / truth[p] - 1) for p in ("viscous", "coulomb"))
+    final = max(abs(result.estimates[p] / truth[p] - 1) for p in truth)
+    assert first > 0.01 and final < 0.1 * first, (first, final)
+
+
+def test_a_wrapped_heading_reads_as_the_unwrapped_one(sequence):
+    log = make_log(sequence, "none")
+    wrapped = dict(log, theta=np.angle(np.exp(1j * log["theta"])))
+    assert np.max(np.abs(log["theta"])) > math.pi  # the log turns more than half a turn
+    a, b = run_identify(log, "none"), run_identify(wrapped, "none")
+    assert b.fit["theta"] == pytest.approx(a.fit["theta"], rel=1e-9)
+    assert b.estimates == a.estimates
 
 
 def test_wheel_speeds_give_the_same_estimate(sequence):
@@ -376,3 +397,58 @@ def test_robot_file_round_trip():
         path.write_text(robot_toml(robot, "a comment"))
         back = load_robot(path)
     assert back.params == robot.params and back.realism == robot.realism
+
+
+def test_the_study_runs_and_writes_its_report(tmp_path, capsys):
+    import wmr_gym
+    from tune.commands import main
+    from tune.studies import identification as study
+
+    out = tmp_path / "results"
+    assert main(["identification", "--budget", "20", "--out", str(out), "--no-progress"]) == 0
+    doc = json.loads((out / "identification.json").read_text())
+    for row in doc["parameters"]:  # the issue's target with the realistic set's noise
+        assert abs(row["error_percent"]) < 3 and abs(row["error_stderrs"]) < 3, row
+    assert doc["identification"]["fit"]["v"] >= 95 and doc["identification"]["fit"]["omega"] >= 95
+    # the paper's gains' costs, against a rollout of the same deployment computed here
+    identified = RobotParams(
+        **doc["identification"]["params"],
+        wheel_radius=study.TRUTH.wheel_radius,
+        track_width=study.TRUTH.track_width,
+    )
+    realism = Realism(**study.FRICTION, sensor_noise=study.NOISE, seed=study.SCORING_SEED)
+    for scenario in study.tasks(identified, realism, study.TRUTH):
+        gains = wmr_gym.PIDGains.paper()
+        run = wmr_gym.simulate(scenario, "pid", gains, torque_limit=0.3)
+        expected = float(wmr_gym.cost_from_metrics(run.metrics))
+        assert doc["costs"]["pid"]["paper's gains"][scenario.name] == pytest.approx(
+            expected, rel=1e-9
+        )
+    report = (out / "identification.md").read_text()
+    assert "python -m tune identification --budget 20" in report
+    assert (out / "figures" / "identification.png").stat().st_size > 0
+    assert main(["identification", "--budget", "5", "--out", str(tmp_path / "no")]) == 2
+    assert not (tmp_path / "no").exists()
+
+
+def test_the_readme_table_is_the_committed_study():
+    """The README's identification table quotes results/identification.json, to the digits
+    shown."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    doc = json.loads((root / "results" / "identification.json").read_text())
+    readme = (root / "README.md").read_text()
+    for controller in ("backstepping", "pid"):
+        means = doc["mean_costs"][controller]
+        row = next(line for line in readme.splitlines() if line.startswith(f"| {controller} |"))
+        cells = [c.strip() for c in row.split("|")[2:7]]
+        sets = (
+            "paper's gains",
+            "tuned on the identified robot",
+            "tuned on the true robot",
+            "tuned on the identified robot without its noise",
+        )
+        assert cells == [f"{means[k]:.3g}" for k in sets] + [
+            f"{doc['ratio_identified_to_truth'][controller]:.3f}x"
+        ], row

@@ -14,18 +14,23 @@ with t_w = tanh(omega_w / omega_s): linear in (m, m a, I + m a^2, b, c). Two ste
 1. **Equation error** (the first estimate and the reported condition number): a bounded linear
    least squares (``scipy.optimize.lsq_linear``) of those rows, with v_dot and omega_dot from a
    Savitzky-Golay filter and every other term smoothed by the same filter. Its derivatives are
-   biased where the wheels reverse (the friction's tanh), by several percent on b and c.
+   biased where the wheels reverse (the friction's tanh), most on b and c; it is kept in the
+   result (``equation_error``) so that the bias can be seen.
 2. **Output error** (the estimate): ``scipy.optimize.least_squares`` over the simulated speeds of
    the model, the logged torques replayed through the kernel (:func:`wmr_gym.replay_torques`),
    against the measured v and omega, on segments of 2 s whose initial speeds are estimated too
-   (so no noisy measurement is taken for a true state). Measured: within 0.01 % on a
-   noise-free log, within 1 % with the realistic set's sensor noise.
+   (so no noisy measurement is taken for a true state).
 
 A parameter is reported unidentifiable when the log cannot pin it to 5 % of its scale (its
 standard error above that): m and I against their estimates, a against L/2, b and c against the
 log's torque and wheel-speed levels; and I and a are whenever omega never leaves three noise
-levels of zero (a log that never turns, where the noise alone could be fitted with an inertia). It is then held (at the guess's value when a guess is given,
-else at the first estimate) and never reported as identified.
+levels of zero (a log that never turns, where the noise alone could be fitted with an
+inertia). It is then held (at the guess's value when a guess is given, else at the first
+estimate) and never reported as identified.
+
+The measurement noise of each logged channel is estimated from what the Savitzky-Golay
+smoother leaves, and kept in ``realism.sensor_noise`` (0 for a posture not logged), so that a
+search on the identified robot sees the noise its controller will see.
 """
 
 from __future__ import annotations
@@ -81,7 +86,9 @@ class Identification:
             norm).
         fit: held-out NRMSE fit [%] of each replayed channel (v, omega, and x, y, theta when
             logged): 100 (1 - |y - y_hat| / |y - mean(y)|); None for a channel that is constant.
-        noise: the measurement noise's standard deviation estimated on v [m/s] and omega [rad/s].
+        noise: the measurement noise's standard deviation estimated on each logged channel:
+            v [m/s], omega [rad/s], and x, y [m], theta [rad] when logged.
+        equation_error: the first step's estimates [SI] (biased where the wheels reverse).
         friction: the friction model fitted, one of FRICTION_MODELS.
         samples: ``{"fit": n, "held_out": n}``, and ``dt`` [s], the log's sample period.
     """
@@ -96,6 +103,7 @@ class Identification:
     fit: dict[str, float | None]
     noise: dict[str, float]
     friction: str
+    equation_error: dict[str, float] = field(default_factory=dict)
     samples: dict[str, Any] = field(default_factory=dict)
 
     def robot(self) -> Robot:
@@ -125,6 +133,7 @@ class Identification:
             "fit": dict(self.fit),
             "condition": self.condition,
             "noise": dict(self.noise),
+            "equation_error": dict(self.equation_error),
             "samples": dict(self.samples),
         }
 
@@ -212,8 +221,12 @@ def identify(
             track_width=track,
             com_offset=estimate["com_offset"],
         )
+    noise = problem.noise()
     realism = Realism(
-        viscous=fitted["viscous"] or 0.0, coulomb=fitted["coulomb"] or 0.0, smoothing=omega_s
+        viscous=fitted["viscous"] or 0.0,
+        coulomb=fitted["coulomb"] or 0.0,
+        smoothing=omega_s,
+        sensor_noise=tuple(noise.get(c, 0.0) for c in ("x", "y", "theta", "v", "omega")),
     )
     fit = problem.held_out_fit(estimate)
     return Identification(
@@ -225,8 +238,9 @@ def identify(
         from_guess=from_guess,
         condition=condition,
         fit=fit,
-        noise={"v": problem.sigma[0], "omega": problem.sigma[1]},
+        noise=noise,
         friction=friction,
+        equation_error={p: first[p] for p in PARAMETERS if p in free},
         samples={"fit": split, "held_out": data.size - split, "dt": data.dt},
     )
 
@@ -265,10 +279,10 @@ class _Problem:
         self.smooth = smooth
         self.v_s, self.w_s = smooth(log.v), smooth(log.omega)
         centre = savgol_coeffs(self.window, SG_ORDER)[self.window // 2]
-        spread = 1.0 / math.sqrt(1.0 - centre)  # the residual of a smoother keeps 1 - h0 of it
-        self.sigma = tuple(
-            float(np.std(raw - smooth_) * spread)
-            for raw, smooth_ in ((log.v, self.v_s), (log.omega, self.w_s))
+        self.spread = 1.0 / math.sqrt(1.0 - centre)  # a smoother's residual keeps 1 - h0 of it
+        self.sigma = (
+            self._sigma(log.v, self.v_s),
+            self._sigma(log.omega, self.w_s),
         )
         self.weights = tuple(
             1.0 / max(s, 1e-9 + 1e-6 * float(np.sqrt(np.mean(raw**2))))
@@ -280,6 +294,19 @@ class _Problem:
         if len(self.segments) > 1 and self.segments[-1][1] - self.segments[-1][0] < length // 2:
             last = self.segments.pop()
             self.segments[-1] = (self.segments[-1][0], last[1])
+
+    def _sigma(self, raw: np.ndarray, smoothed: np.ndarray) -> float:
+        """The noise's standard deviation on a channel: what the smoother leaves, rescaled."""
+        return float(np.std(raw - smoothed) * self.spread)
+
+    def noise(self) -> dict[str, float]:
+        """Each logged channel's noise (see :attr:`Identification.noise`)."""
+        noise = {"v": self.sigma[0], "omega": self.sigma[1]}
+        if self.log.posture is not None:
+            for j, name in enumerate(("x", "y", "theta")):
+                channel = self.log.posture[:, j]
+                noise[name] = self._sigma(channel, self.smooth(channel))
+        return noise
 
     def motionless(self) -> bool:
         """Whether v and omega never leave three noise levels."""

@@ -7,7 +7,8 @@ Columns (one row per sample, a fixed sample period):
 - the velocity, either ``v`` [m/s] and ``omega`` [rad/s] (the model's state, eq. 9) or
   ``wheel_r`` and ``wheel_l`` [rad/s], the wheel speeds, which give
   v = r (omega_R + omega_L) / 2 and omega = r (omega_R - omega_L) / L (no slip);
-- optionally ``x``, ``y`` [m] of the centre of mass and ``theta`` [rad], for validation.
+- optionally ``x``, ``y`` [m] of the centre of mass and ``theta`` [rad] (unwrapped on reading),
+  for validation.
 
 Every refusal is one ValueError line naming the column and the sample (or the file's line, when
 the caller gives the lines), and what is allowed.
@@ -165,7 +166,9 @@ class RobotLog:
                 )
         posture = None
         if partial:
-            posture = np.column_stack([data[c] for c in POSTURE_COLUMNS])
+            # a heading logged in (-pi, pi] jumps by 2 pi where the model's turns on
+            theta = np.unwrap(data["theta"])
+            posture = np.column_stack([data["x"], data["y"], theta])
         return cls(t, torques, v, omega, posture, dt, ",".join(velocity))
 
     def split(self, holdout: float) -> int:

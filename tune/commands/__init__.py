@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
         bound,
         evaluate,
         excite,
+        identification,
         identify,
         perf,
         reproduce,
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
     for command in (evaluate, perf, reproduce, tune, sweep, bench_optimizers, robustness, bound,
-                    benchmark, aggregate, excite, identify, rl):  # fmt: skip
+                    benchmark, aggregate, excite, identify, identification, rl):  # fmt: skip
         command.add_parser(sub)
     return parser
 
