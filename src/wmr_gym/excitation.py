@@ -21,7 +21,7 @@ import numpy as np
 
 from .kernel import COLUMN
 from .params import RobotParams
-from .realism import Realism
+from .realism import Realism, wheel_speeds
 from .references import LineReference
 from .robot_file import Robot
 from .scenarios import Scenario
@@ -38,6 +38,9 @@ RAMP = 2.0  # s: the circle's speeds build up and die down over this
 MIN_DURATION = 5.0  # s: a full cycle of the lowest frequency, and a held-out tail
 MAX_DURATION = 3600.0  # s
 SCALING_PASSES = 4
+# The steady parts of the sequence: the torque sum held on the plateau, the torque difference
+# that holds the circle's yaw rate, the speed the first ramp adds and the one the last removes.
+SUM, DIFFERENCE, RISE, FALL = range(4)
 STRAIGHTENING_PASSES = 6
 TAPER = 0.5  # s: the sequence fades in and out (no torque step at either end)
 
@@ -115,14 +118,9 @@ def excitation(
     inverse_gain = np.array([params.mass_radius, 1.0 / params.omega_gain])  # eq. (9)
     # the circle's speeds: a v that rises and falls with the ramp, and the torque difference
     # that holds omega against eq. (9)'s -m a v omega at v = MEAN_SPEED
-    levels = np.array(
-        [
-            0.0,
-            MEAN_YAW_RATE * params.coriolis * MEAN_SPEED / params.omega_gain,
-            MEAN_SPEED,
-            MEAN_SPEED,
-        ]
-    )
+    levels = np.zeros(4)  # indexed by SUM, DIFFERENCE, RISE, FALL
+    levels[DIFFERENCE] = MEAN_YAW_RATE * params.coriolis * MEAN_SPEED / params.omega_gain
+    levels[RISE] = levels[FALL] = MEAN_SPEED
     slope = params.mass_radius * np.gradient(ramp, dt)
     first_half = t < 0.5 * n * dt
     rising, falling = np.where(first_half, slope, 0.0), np.where(first_half, 0.0, -slope)
@@ -139,11 +137,15 @@ def excitation(
     def simulate(tau: np.ndarray) -> np.ndarray:
         return replay_torques(scenario, tau, dt=dt).data
 
-    def run(scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u1 = scale[0] * sum_shape + levels[2] * rising - levels[3] * falling + levels[0] * ramp
-        u2 = scale[1] * difference_shape + levels[1] * ramp
-        tau = np.column_stack([0.5 * (u1 + u2), 0.5 * (u1 - u2)])  # eq. (30, 31)
-        return tau, simulate(tau)
+    def torques(scale: np.ndarray) -> np.ndarray:
+        u1 = (
+            scale[0] * sum_shape
+            + levels[RISE] * rising
+            - levels[FALL] * falling
+            + levels[SUM] * ramp
+        )
+        u2 = scale[1] * difference_shape + levels[DIFFERENCE] * ramp
+        return np.column_stack([0.5 * (u1 + u2), 0.5 * (u1 - u2)])  # eq. (30, 31)
 
     def level(rows: np.ndarray) -> np.ndarray:
         # The centripetal term m a omega^2 of eq. (9) pushes v forward whatever the turn's
@@ -154,17 +156,17 @@ def excitation(
         # on average: reversing, eq. (9)'s -m a v omega makes the yaw unstable).
         v, w = rows[:-1, COLUMN.v][plateau], rows[:-1, COLUMN.omega][plateau]
         slope = np.polyfit(t[plateau], v, 1)[0]
-        return levels + np.array(
-            [
-                -inverse_gain[0] * slope,
-                inverse_gain[1]
-                * (MEAN_YAW_RATE - float(np.mean(w)))
-                * params.coriolis
-                * max(float(np.mean(v)), 0.1 * MEAN_SPEED),
-                MEAN_SPEED - float(np.mean(v)),
-                float(rows[-1, COLUMN.v]),
-            ]
+        change = np.zeros(4)
+        change[SUM] = -inverse_gain[0] * slope
+        change[DIFFERENCE] = (
+            inverse_gain[1]
+            * (MEAN_YAW_RATE - float(np.mean(w)))
+            * params.coriolis
+            * max(float(np.mean(v)), 0.1 * MEAN_SPEED)
         )
+        change[RISE] = MEAN_SPEED - float(np.mean(v))
+        change[FALL] = float(rows[-1, COLUMN.v])
+        return levels + change
 
     def reached(rows: np.ndarray) -> np.ndarray:
         v, w = rows[:-1, COLUMN.v][plateau], rows[:-1, COLUMN.omega][plateau]
@@ -174,26 +176,25 @@ def excitation(
     w0 = 2.0 * math.pi * LOWEST
     scale = np.array([TARGET_SPEED, TARGET_YAW_RATE]) * inverse_gain * w0
     for i in range(SCALING_PASSES + STRAIGHTENING_PASSES):
-        tau, rows = run(scale)
+        rows = simulate(torques(scale))
         levels = level(rows)
         if i < SCALING_PASSES:  # friction and the v-omega coupling make it nonlinear
             scale = scale / np.maximum(reached(rows), 1e-6)
-    tau, rows = run(scale)
+    tau = torques(scale)
     peak = float(np.max(np.abs(tau)))
     if amplitude is not None or peak > limit:
         wanted = amplitude if amplitude is not None else limit
         for _ in range(STRAIGHTENING_PASSES):
             scale = scale * (wanted / peak)
-            tau, rows = run(scale)
-            levels = level(rows)
-            peak = float(np.max(np.abs(run(scale)[0])))
-        tau, rows = run(scale * (wanted / peak))
+            levels = level(simulate(torques(scale)))
+            peak = float(np.max(np.abs(torques(scale))))
+        tau = torques(scale * (wanted / peak))
         # the steady levels do not scale with the sines: the last step is exact
         tau = tau * (wanted / float(np.max(np.abs(tau))))
-        rows = simulate(tau)
+    rows = simulate(tau)
     half = 0.5 * params.track_width
     v, w = rows[:, COLUMN.v], rows[:, COLUMN.omega]
-    wheels = np.abs(np.concatenate([v + half * w, v - half * w])) / params.wheel_radius
+    wheels = np.abs(np.concatenate(wheel_speeds.py_func(v, w, params.wheel_radius, half)))
     start = rows[0, [COLUMN.x, COLUMN.y]]
     distance = np.hypot(rows[:, COLUMN.x] - start[0], rows[:, COLUMN.y] - start[1])
     expected = {

@@ -44,7 +44,7 @@ import numpy as np
 
 from .kernel import COLUMN
 from .params import RobotParams
-from .realism import Realism
+from .realism import Realism, wheel_speeds
 from .references import LineReference
 from .robot_file import Robot
 from .robot_log import RobotLog
@@ -319,12 +319,9 @@ class _Problem:
         """Whether omega never leaves three noise levels of zero."""
         return float(np.max(np.abs(self.w_s))) < 3.0 * self.sigma[1] + 1e-12
 
-    def _wheel_tanh(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        half = 0.5 * self.track
-        return (
-            np.tanh((v + half * w) / (self.r * self.omega_s)),
-            np.tanh((v - half * w) / (self.r * self.omega_s)),
-        )
+    def wheel_speeds(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(omega_R, omega_L) [rad/s] of speeds v, omega: the kernel's own function, on arrays."""
+        return wheel_speeds.py_func(v, w, self.r, 0.5 * self.track)
 
     def equation_error(self, free: set[str]) -> tuple[dict[str, float], float]:
         """The bounded linear least squares of eq. (9)'s two rows, with its regressor's
@@ -339,11 +336,27 @@ class _Problem:
         u2 = self.smooth(centred[:, 0] - centred[:, 1])
         v, w = self.v_s, self.w_s
         v_dot, w_dot = self.smooth(log.v, 1), self.smooth(log.omega, 1)
-        t_r, t_l = self._wheel_tanh(v, w)
+        w_r, w_l = self.wheel_speeds(v, w)
+        # the terms of realism.friction_torque, b omega_w + c tanh(omega_w / omega_s), per unit
+        # of b and of c on each wheel (written on arrays: the compiled law takes scalars)
+        viscous = [w_r, w_l]
+        coulomb = [np.tanh(w_r / self.omega_s), np.tanh(w_l / self.omega_s)]
         zero = np.zeros_like(v)
-        # columns: m, m a, I + m a^2, b, c
-        row1 = [v_dot, -(w**2), zero, 2.0 * v / r**2, (t_r + t_l) / r]  # eq. (9), row 1
-        row2 = [zero, v * w, w_dot, 2.0 * half**2 * w / r**2, half * (t_r - t_l) / r]  # row 2
+        # columns: m, m a, I + m a^2, b, c; the wheels' friction enters as their torques do
+        row1 = [  # eq. (9), row 1
+            v_dot,
+            -(w**2),
+            zero,
+            (viscous[0] + viscous[1]) / r,
+            (coulomb[0] + coulomb[1]) / r,
+        ]
+        row2 = [  # eq. (9), row 2
+            zero,
+            v * w,
+            w_dot,
+            half * (viscous[0] - viscous[1]) / r,
+            half * (coulomb[0] - coulomb[1]) / r,
+        ]
         keep = [True, True, True, "viscous" in free, "coulomb" in free]
         edge = self.window // 2
         fit = slice(edge, self.split - edge)
@@ -503,9 +516,7 @@ class _Problem:
     def scales(self, values: dict[str, float]) -> dict[str, float]:
         """What a parameter's standard error is measured against (see the module docstring)."""
         half = 0.5 * self.track
-        speeds = np.concatenate(
-            [(self.v_s + half * self.w_s) / self.r, (self.v_s - half * self.w_s) / self.r]
-        )
+        speeds = np.concatenate(self.wheel_speeds(self.v_s, self.w_s))
         torque = float(np.sqrt(np.mean(self.log.torques**2)))
         return {
             "mass": abs(values["mass"]),
