@@ -75,7 +75,7 @@ def add_parser(sub) -> None:
         "--robot-out",
         default=None,
         metavar="FILE.toml",
-        help="write the identified robot file (friction in [realism])",
+        help="write the identified robot file (friction and sensor noise in [realism])",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     guess = robot_of(args)
     if args.robot_out is not None:
         probe_file("--robot-out", args.robot_out)
+    from wmr_gym import Realism
     from wmr_gym.identification import identify
     from wmr_gym.robot_file import robot_toml
 
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     log = load_log_csv(args.log, wheel_radius=args.wheel_radius, track_width=args.track_width)
     smoothing = args.smoothing
     if smoothing is None:
-        smoothing = guess.realism.smoothing if guess is not None else 0.1
+        smoothing = (guess.realism if guess is not None else Realism()).smoothing
     try:
         result = identify(
             log,
@@ -118,9 +119,8 @@ def run(args: argparse.Namespace) -> int:
             + ", ".join(f"{k} {v:.2f}" for k, v in result.fit.items() if v is not None)
         )
         write_text(args.robot_out, robot_toml(robot, comment))
-    record = result.to_dict()
     if args.json:
-        print(json.dumps(record, allow_nan=False))
+        print(json.dumps(result.to_dict(), allow_nan=False))
     else:
         _print(result, args)
     return 0
