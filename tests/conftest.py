@@ -7,6 +7,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import tune  # noqa: F401  (first: numpy's BLAS kernels pinned before numpy loads, tune.blas)
+
+# isort: split
 import numpy as np
 import pytest
 

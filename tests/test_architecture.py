@@ -23,7 +23,7 @@ SOURCES = {"tune": ROOT / "tune", "wmr_gym": ROOT / "src" / "wmr_gym"}
 # Lowest first; a module may import its own layer's modules and the layers below, never above.
 LAYERS = (
     ("wmr_gym",),
-    ("tune.errors", "tune.interrupts"),
+    ("tune.errors", "tune.interrupts", "tune.defaults", "tune.blas"),
     ("tune.files", "tune.report"),
     ("tune.search",),
     ("tune.rl",),

@@ -19,8 +19,7 @@ import pytest
 
 import wmr_gym
 from tune import interrupts
-from tune.commands import bench_optimizers, main
-from tune.commands import tune as tune_command
+from tune.commands import main
 from tune.search import loop, sweep
 from tune.search.checkpoint import load_checkpoint
 from tune.search.settings import SearchConfig
@@ -63,7 +62,7 @@ def test_tune_out_that_cannot_be_written_is_one_line_before_any_work(
     tmp_path, capsys, bad_places, place, monkeypatch
 ):
     out, fragment = bad_places[place]
-    monkeypatch.setattr(tune_command, "run_search", lambda *a, **k: pytest.fail("work started"))
+    monkeypatch.setattr(loop, "run_search", lambda *a, **k: pytest.fail("work started"))
     before = snapshot(tmp_path)
     args = ["tune", "--controller", "pid", "--budget", "20", "--no-progress", "--out", out]
     assert main(args) == 2
@@ -76,7 +75,9 @@ def test_bench_out_that_cannot_be_written_is_one_line_before_any_work(
     tmp_path, capsys, bad_places, place, monkeypatch
 ):
     folder, fragment = bad_places[place]
-    monkeypatch.setattr(bench_optimizers, "compare", lambda *a, **k: pytest.fail("work started"))
+    from tune.studies import optimizers
+
+    monkeypatch.setattr(optimizers, "compare", lambda *a, **k: pytest.fail("work started"))
     assert main(["bench-optimizers", "--seeds", "1", "--out", f"{folder}/b.md"]) == 2
     one_line_error(capsys, fragment)
 
@@ -372,6 +373,7 @@ def outputs_complete_or_absent(out: Path, config_args: list[str]) -> list[str]:
             assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
     if "checkpoint.npz" in present:
         from tune.commands import build_parser
+        from tune.commands import tune as tune_command
 
         load_checkpoint(out, tune_command.config_from_args(build_parser().parse_args(config_args)))
     return present
@@ -434,19 +436,18 @@ def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent
 
 
 def test_the_reliability_contract_states_the_limits_the_command_line_enforces():
+    from tune import defaults
     from tune.commands import evaluate
     from tune.files import gains as gains_io
     from tune.search import settings
-    from tune.studies import optimizers
-    from tune.studies.perf import kernel as perf
 
     contract = (Path(__file__).resolve().parents[1] / "docs" / "reliability.md").read_text()
     limits = " ".join(contract.split("## Limits")[1].split("\n## ")[0].split())
     for text in (
         f"`--popsize` <= {settings.MAX_POPSIZE:,}",
         f"`--budget` <= {settings.MAX_BUDGET:,} evaluations",
-        f"`--seeds` <= {optimizers.MAX_SEEDS}",
-        f"`perf --repeats` <= {perf.MAX_REPEATS:,}",
+        f"`--seeds` <= {defaults.MAX_SEEDS}",
+        f"`perf --repeats` <= {defaults.MAX_REPEATS:,}",
         f"at most {evaluate.MAX_STEPS:,} steps",
         f"at most {gains_io.MAX_GAINS_FILE_BYTES // 10**6} MB",
         f"about {evaluate.BYTES_PER_STEP} B per step",

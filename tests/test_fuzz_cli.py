@@ -15,10 +15,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import wmr_gym
-from tune.commands import bench_optimizers, main, perf, reproduce
-from tune.commands import tune as tune_command
+from tune.commands import main
 from tune.errors import InputError
 from tune.files.gains import load_gains_file
+from tune.search import loop
+from tune.studies import optimizers, reproduce
+from tune.studies.perf import kernel as perf
 from wmr_gym.controllers import gains_class
 
 
@@ -143,7 +145,8 @@ def test_any_command_line_is_handled_or_one_line_status_2_writing_nothing(
             for a in args]  # fmt: skip
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(tmp)
-        for module, name in [(tune_command, "run_search"), (bench_optimizers, "compare"),
+        # where the work is (the commands import it when they run, after their checks)
+        for module, name in [(loop, "run_search"), (optimizers, "compare"),
                              (wmr_gym, "simulate"), (perf, "measure_kernel"),
                              (reproduce, "run_reproduction")]:  # fmt: skip
             mp.setattr(module, name, reached)

@@ -13,7 +13,8 @@ import pytest
 
 from wmr_gym import RobotParams, get_scenario, kernel, rollout, simulate
 from wmr_gym.controllers import BacksteppingGains, PIDGains
-from wmr_gym.realism import STREAM, Realism, normal_draw
+from wmr_gym.realism import STREAM, Realism
+from wmr_gym.realism_kernel import normal_draw
 from wmr_gym.simulation import build_batch
 
 PAPER = RobotParams.paper()

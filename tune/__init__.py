@@ -13,13 +13,17 @@ The package has layers, and imports only point down them (``tests/test_architect
 - :mod:`tune.errors` and :mod:`tune.interrupts`: the error type of bad input; signals and exit
   statuses.
 
-Importing ``tune`` imports none of them (and none of their dependencies). Its one function,
+Importing ``tune`` pins numpy's BLAS kernels (:mod:`tune.blas`) and imports none of them (and none of their dependencies). Its one function,
 ``tune.run`` (:func:`tune.search.api.run`), tunes gains from Python, and is loaded on first use.
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+from .blas import pin_blas
+
+pin_blas()  # before anything loads numpy: the same BLAS kernels, the same numbers (tune.blas)
 
 __all__ = ["run"]
 

@@ -46,8 +46,8 @@ from .dynamics import posture_rate, velocity_rate
 from .kernel import COLUMN, STATE, TRACKING_TOLERANCE_HEADING, TRACKING_TOLERANCE_POSITION
 from .params import COEF
 from .scenarios import Scenario, get_scenario
-from .simulation import Trajectory, replay_torques, simulate, validate_dt, validate_torque_limit
-from .validation import positive, whole_steps
+from .simulation import Trajectory, replay_torques, simulate
+from .validation import positive, validate_dt, validate_torque_limit, whole_steps
 
 INSTALL_HINT = 'pip install "wmr-gym[bounds]"'
 

@@ -14,16 +14,11 @@ from typing import Any
 import numpy as np
 
 from . import kernel
+from .catalog import PAPER_TORQUE_LIMIT
 from .params import RobotParams
 from .references import LineReference, Reference, reference_rows
-from .simulation import (
-    PAPER_TORQUE_LIMIT,
-    controller_kind,
-    pad_gains,
-    resolve_gains,
-    validate_dt,
-    validate_torque_limit,
-)
+from .simulation import controller_kind, pad_gains, resolve_gains
+from .validation import validate_dt, validate_torque_limit
 
 _SAMPLE_NAMES = ("t", "x", "y", "theta", "v", "omega")
 

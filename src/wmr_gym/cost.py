@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import vectorize
 
+from .catalog import AGGREGATES
 from .jit import cached
 from .validation import non_negative
 
@@ -157,8 +158,6 @@ def risk_cost(
     return np.where(fraction > 0, w.cap + (w.diverged_penalty - w.cap) * fraction, tail)
 
 
-# How a gain set's costs on several named scenarios (tasks) become one figure.
-AGGREGATES = ("mean", "normalized", "worst")
 AGGREGATE_LABELS = {
     "mean": "mean over scenarios",
     "normalized": "mean of cost / reference over scenarios",

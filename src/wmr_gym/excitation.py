@@ -21,7 +21,8 @@ import numpy as np
 
 from .kernel import COLUMN
 from .params import RobotParams
-from .realism import Realism, wheel_speeds
+from .realism import Realism
+from .realism_kernel import wheel_speeds
 from .references import LineReference
 from .robot_file import Robot
 from .scenarios import Scenario

@@ -42,9 +42,11 @@ from typing import Any
 
 import numpy as np
 
+from .catalog import FRICTION_MODELS
 from .kernel import COLUMN
 from .params import RobotParams
-from .realism import Realism, wheel_speeds
+from .realism import Realism
+from .realism_kernel import wheel_speeds
 from .references import LineReference
 from .robot_file import Robot
 from .robot_log import RobotLog
@@ -52,7 +54,6 @@ from .scenarios import Scenario
 from .simulation import replay_torques
 from .validation import finite, one_of, positive
 
-FRICTION_MODELS = ("none", "viscous", "coulomb")  # coulomb: viscous and Coulomb together
 PARAMETERS = ("mass", "inertia", "com_offset", "viscous", "coulomb")
 RIGID_BODY = PARAMETERS[:3]
 UNITS = {
@@ -337,7 +338,7 @@ class _Problem:
         v, w = self.v_s, self.w_s
         v_dot, w_dot = self.smooth(log.v, 1), self.smooth(log.omega, 1)
         w_r, w_l = self.wheel_speeds(v, w)
-        # the terms of realism.friction_torque, b omega_w + c tanh(omega_w / omega_s), per unit
+        # the terms of realism_kernel.friction_torque, b omega_w + c tanh(omega_w / omega_s), per unit
         # of b and of c on each wheel (written on arrays: the compiled law takes scalars)
         viscous = [w_r, w_l]
         coulomb = [np.tanh(w_r / self.omega_s), np.tanh(w_l / self.omega_s)]

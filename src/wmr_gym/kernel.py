@@ -40,18 +40,8 @@ from .dynamics import posture_rate, state_rate, velocity_rate, wheel_torques
 from .jit import jit, twin_builds
 from .layouts import index_table
 from .params import COEF
-from .realism import (
-    CONSTANT,
-    NOISE,
-    REALISM,
-    STEP,
-    STREAM,
-    back_emf,
-    friction_torque,
-    normal_pair,
-    sample_key,
-    wheel_speeds,
-)
+from .realism import CONSTANT, NOISE, REALISM, STEP, STREAM
+from .realism_kernel import back_emf, friction_torque, normal_pair, sample_key, wheel_speeds
 from .references import reference_frame
 
 BACKSTEPPING, PID, TORQUE = 0, 1, 2

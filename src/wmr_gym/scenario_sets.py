@@ -39,18 +39,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .catalog import MAX_VARIANTS, SETS
 from .params import RobotParams
 from .realism import Realism
 from .references import CircleReference, FigureEightReference, LineReference, SinusoidReference
 from .scenarios import Scenario
 from .validation import integer, one_of, seed_value
 
-SETS = ("nominal", "mismatch-20", "realistic")
 SPLITS = ("train", "held_out")
 TRAIN_FAMILIES = ("line", "sinusoid")
 HELD_OUT_FAMILIES = ("line", "sinusoid", "circle", "figure-eight")
 DURATION = 10.0  # s: every start reaches the tracking band well within it under tuned gains
-MAX_VARIANTS = 100_000
 MAX_INDEX = 2**63 - 1  # variant indices: any non-negative int64
 MAX_REALISTIC_DELAY = 3  # samples
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,41 +16,15 @@ from .metrics import compute_metrics, metrics_to_dict
 from .params import RobotParams
 from .references import REFERENCE_STATE_NAMES, Reference, reference_rows
 from .scenarios import Scenario, get_scenario
-from .validation import one_of, positive, whole_steps
+from .validation import horizon_steps, one_of, sampling, validate_torque_limit
 
 # A kept trajectory takes 8 bytes per column and sample (about 110 B per step).
 MAX_TRAJECTORY_BYTES = 4 * 2**30
 # The reference columns a trajectory file adds after the kernel's.
 REFERENCE_CSV_COLUMNS = REFERENCE_STATE_NAMES[:5]
-# The paper's per-wheel saturation (sec. 6.1) [N m]: the one default of the envs, the commands and
-# Controller. The library's simulate and rollout default to none, the paper's unsaturated figures.
-PAPER_TORQUE_LIMIT = 0.3
-
-
-def validate_dt(dt: float) -> float:
-    """The integration step [s]: a finite number > 0."""
-    return positive("dt", dt, "s")
-
-
-def sampling(dt: float, control_period: float | None = None) -> tuple[float, int]:
-    """(control period [s], RK4 steps per period) of an integration step ``dt`` [s] and a
-    ``control_period`` [s] (None: ``dt``, the paper's setting), which must be a whole number
-    of steps."""
-    dt = validate_dt(dt)
-    if control_period is None:
-        return dt, 1
-    period = positive("control_period", control_period, "s")
-    return period, whole_steps("control_period", period, dt)
-
-
-def validate_torque_limit(torque_limit: float | None) -> float:
-    """The kernel's per-wheel limit [N m]: inf for None, else a finite number > 0."""
-    return math.inf if torque_limit is None else positive("torque_limit", torque_limit, "N m")
-
-
-def horizon_steps(duration: float, dt: float) -> int:
-    """Number of integration steps N = duration / dt, which must be a whole number."""
-    return whole_steps("duration", duration, dt)
+# The paper's per-wheel saturation (sec. 6.1), PAPER_TORQUE_LIMIT [N m], is the one default of the
+# envs, the commands and Controller. The library's simulate and rollout default to none, the
+# paper's unsaturated figures.
 
 
 def controller_kind(controller: str) -> int:

@@ -120,3 +120,32 @@ def one_of(name: str, value: Any, allowed: Sequence[Any]) -> Any:
         names = ", ".join(str(a) for a in allowed)
         raise ValueError(f"unknown {name} {value!r}; allowed: {names}")
     return value
+
+
+# --- timing: integration step, control period, horizon and torque limit ----------------------
+
+
+def validate_dt(dt: float) -> float:
+    """The integration step [s]: a finite number > 0."""
+    return positive("dt", dt, "s")
+
+
+def sampling(dt: float, control_period: float | None = None) -> tuple[float, int]:
+    """(control period [s], RK4 steps per period) of an integration step ``dt`` [s] and a
+    ``control_period`` [s] (None: ``dt``, the paper's setting), which must be a whole number
+    of steps."""
+    dt = validate_dt(dt)
+    if control_period is None:
+        return dt, 1
+    period = positive("control_period", control_period, "s")
+    return period, whole_steps("control_period", period, dt)
+
+
+def validate_torque_limit(torque_limit: float | None) -> float:
+    """The kernel's per-wheel limit [N m]: inf for None, else a finite number > 0."""
+    return math.inf if torque_limit is None else positive("torque_limit", torque_limit, "N m")
+
+
+def horizon_steps(duration: float, dt: float) -> int:
+    """Number of integration steps N = duration / dt, which must be a whole number."""
+    return whole_steps("duration", duration, dt)

@@ -41,7 +41,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from wmr_gym.cost import AGGREGATES
+    from wmr_gym.catalog import AGGREGATES
 
     from . import (
         aggregate,

@@ -9,13 +9,12 @@ import shlex
 import time
 from pathlib import Path
 
+from ..defaults import Budgets
 from ..errors import InputError
 from ..files.lock import folder_lock
 from ..files.probe import probe_folder
 from ..files.writers import write_json, write_text
 from ..interrupts import INTERRUPTED_STATUS
-from ..studies.aggregate import document, markdown, plot, run_study
-from ..studies.main_job import Budgets
 from .args import int_in
 
 FIGURE = Path("figures") / "aggregate.png"
@@ -47,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     command += "" if args.budget is None else f" --budget {args.budget}"
     command += "" if args.out == "results" else f" --out {shlex.quote(args.out)}"
     probe_folder("--out", out / FIGURE.parent, shown=str(out))
+    from ..studies.aggregate import document, markdown, plot, run_study
+
     with folder_lock(out):
         t0 = time.perf_counter()
         fronts = run_study(budgets, progress=not args.no_progress)

@@ -9,19 +9,18 @@ import os
 import shlex
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import wmr_gym
-from wmr_gym.controllers import CONTROLLERS
+from wmr_gym.catalog import CONTROLLER_NAMES, PAPER_TORQUE_LIMIT, SCENARIO_NAMES
 
+from ..defaults import MAX_SEEDS, OPTIMIZERS, PAPER_SCENARIOS
 from ..errors import InputError, SettingError
 from ..files.probe import probe_file
 from ..files.writers import write_text
-from ..search.executors import check_executor_available, open_executor
-from ..search.optimizers import OPTIMIZERS
-from ..search.settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
-from ..search.sweep_spec import Cell
-from ..studies.optimizers import MAX_SEEDS, compare, markdown
 from .args import add_executor_option, add_torque_limit_option, int_in, option_of
+
+if TYPE_CHECKING:
+    from ..search.sweep_spec import Cell
 
 DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
 
@@ -34,7 +33,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--controller",
         action="append",
-        choices=list(CONTROLLERS),
+        choices=CONTROLLER_NAMES,
         help="controller (repeatable; default: both)",
     )
     p.add_argument(
@@ -58,7 +57,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--scenario",
         action="append",
-        choices=list(wmr_gym.SCENARIOS),
+        choices=SCENARIO_NAMES,
         metavar="NAME",
         help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)})",
     )
@@ -70,7 +69,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    controllers = list(dict.fromkeys(args.controller or list(CONTROLLERS)))
+    from ..search.executors import check_executor_available, open_executor
+    from ..search.settings import SearchConfig
+    from ..studies.optimizers import compare, markdown
+
+    controllers = list(dict.fromkeys(args.controller or CONTROLLER_NAMES))
     optimizers = list(dict.fromkeys(n.strip() for n in args.optimizers.split(",") if n.strip()))
     unknown = [n for n in optimizers if n not in OPTIMIZERS]
     if unknown or not optimizers:

@@ -9,13 +9,11 @@ import argparse
 import shlex
 from pathlib import Path
 
-from wmr_gym.cost import AGGREGATES
+from wmr_gym.catalog import AGGREGATES
 
 from ..errors import InputError
 from ..files.lock import folder_lock
 from ..files.probe import probe_folder
-from ..search.executors import check_executor_available
-from ..studies.benchmark.run import FIGURES, run_benchmark
 from .args import add_executor_option
 
 
@@ -50,6 +48,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..search.executors import check_executor_available
+    from ..studies.benchmark.run import FIGURES, run_benchmark
+
     if args.out == "":
         raise InputError("--out must not be empty")
     out = (

@@ -8,14 +8,12 @@ from __future__ import annotations
 import argparse
 import json
 
-import wmr_gym
+from wmr_gym.catalog import PAPER_TORQUE_LIMIT, SCENARIO_NAMES
 
 from ..errors import InputError
 from ..files import bound_cache as cache_files
 from ..files.bound_cache import CACHE, KINDS
 from ..files.probe import probe_file, probe_folder
-from ..search.settings import PAPER_TORQUE_LIMIT
-from ..studies import bounds as bound_cache
 from . import task
 from .args import positive_float
 
@@ -25,7 +23,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--scenario",
         default=None,
-        choices=list(wmr_gym.SCENARIOS),
+        choices=SCENARIO_NAMES,
         help="a built-in scenario (or --path)",
     )
     task.add_path_options(p)
@@ -51,6 +49,10 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import wmr_gym
+
+    from ..studies import bounds as bound_cache
+
     robot = task.robot_of(args)
     if robot is not None and robot.has_realism:
         raise InputError(

@@ -11,21 +11,18 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-import wmr_gym
-from wmr_gym import Scenario
-from wmr_gym.controllers import CONTROLLERS
-from wmr_gym.cost import cost_from_metrics
-from wmr_gym.simulation import horizon_steps
+from wmr_gym.catalog import CONTROLLER_NAMES, SCENARIO_NAMES
+from wmr_gym.validation import horizon_steps
 
 from ..errors import InputError
-from ..files.gains import resolve_gains_arg
-from ..files.path_csv import feedforward_warning
 from ..files.probe import probe_file, refuse_same_file
 from . import task
 from .printing import print_result
+
+if TYPE_CHECKING:
+    from wmr_gym import Scenario
 
 MAX_STEPS = 2_000_000  # integration steps of one run: 20 s at dt = 10 us
 BYTES_PER_STEP = 130  # memory a kept trajectory needs per step (15 float64 columns and work)
@@ -33,7 +30,7 @@ BYTES_PER_STEP = 130  # memory a kept trajectory needs per step (15 float64 colu
 
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="simulate one controller on one scenario")
-    p.add_argument("--controller", required=True, choices=sorted(CONTROLLERS))
+    p.add_argument("--controller", required=True, choices=sorted(CONTROLLER_NAMES))
     p.add_argument(
         "--gains",
         default="paper",
@@ -43,7 +40,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--scenario",
         default=None,
-        choices=list(wmr_gym.SCENARIOS),
+        choices=SCENARIO_NAMES,
         help="a built-in scenario (default paper-origin, unless --path)",
     )
     task.add_path_options(p)
@@ -85,14 +82,24 @@ def scenario_of(args: argparse.Namespace, robot, period: float) -> Scenario:
         if args.scenario is not None:
             raise InputError("--scenario and --path exclude each other; give one")
         return path
+    import wmr_gym
+
     return wmr_gym.get_scenario(task.named_scenarios([args.scenario or "paper-origin"], robot)[0])
 
 
 def run(args: argparse.Namespace) -> int:
-    gains = resolve_gains_arg(args.gains, args.controller)
     robot = task.robot_of(args)
     limit = task.torque_limit_of(args, robot)
     period = task.period_of(args)
+    import numpy as np
+
+    import wmr_gym
+    from wmr_gym.cost import cost_from_metrics
+
+    from ..files.gains import resolve_gains_arg
+    from ..files.path_csv import feedforward_warning
+
+    gains = resolve_gains_arg(args.gains, args.controller)
     scenario = scenario_of(args, robot, period)
     check_steps(scenario, period, "--dt" if args.control_period is None else "--control-period")
     if args.save_trajectory is not None:

@@ -9,12 +9,12 @@ import shlex
 import time
 from pathlib import Path
 
+from ..defaults import Budgets
 from ..errors import InputError
 from ..files.lock import folder_lock
 from ..files.probe import probe_folder
 from ..files.writers import write_json, write_text
 from ..interrupts import INTERRUPTED_STATUS
-from ..studies.main_job import Budgets
 from .args import int_in
 
 FIGURE = Path("figures") / "identification.png"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from wmr_gym.identification import FRICTION_MODELS
+from wmr_gym.catalog import FRICTION_MODELS
 
 from ..errors import InputError
 from ..files.probe import probe_file

@@ -7,9 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..search.executors import check_executor_available
-from ..studies.perf.envs import format_envs, measure_envs
-from ..studies.perf.kernel import MAX_REPEATS, format_kernel, measure_kernel
+from ..defaults import MAX_REPEATS
 from .args import int_in
 
 
@@ -33,6 +31,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.executors:
+        from ..search.executors import check_executor_available
         from ..studies.perf.executors import format_lines, measure
 
         check_executor_available("dask")
@@ -40,6 +39,9 @@ def run(args: argparse.Namespace) -> int:
         result = measure(args.repeats)
         lines = format_lines(result)
     else:
+        from ..studies.perf.envs import format_envs, measure_envs
+        from ..studies.perf.kernel import format_kernel, measure_kernel
+
         result = measure_kernel(args.repeats)
         result["envs"] = measure_envs(args.repeats)
         lines = [*format_kernel(result), *format_envs(result["envs"])]

@@ -7,7 +7,6 @@ import argparse
 import os
 
 from ..files.probe import probe_folder
-from ..studies.reproduce import run_reproduction
 
 
 def add_parser(sub) -> None:
@@ -17,6 +16,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..studies.reproduce import run_reproduction
+
     probe_folder("--out", os.path.join(probe_folder("--out", args.out), "figures"))
     path = run_reproduction(args.out)
     print(f"wrote {path}")

@@ -9,7 +9,6 @@ from pathlib import Path
 from ..errors import InputError
 from ..files.probe import probe_folder
 from ..interrupts import INTERRUPTED_STATUS
-from ..studies.robustness import run_robustness
 from . import task
 
 
@@ -41,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         out = Path("results") if robot is None else Path("results", "robots", Path(args.robot).stem)
     probe_folder("--out", out / "figures", shown=str(out))
+    from ..studies.robustness import run_robustness
+
     path = run_robustness(out, args.quick, progress=not args.no_progress, robot=robot)
     if path is None:
         return INTERRUPTED_STATUS

@@ -18,13 +18,11 @@ import shlex
 import sys
 from pathlib import Path
 
+from ..defaults import MAX_CELLS
 from ..errors import InputError
 from ..files.lock import folder_lock
 from ..files.probe import probe_folder
 from ..files.writers import write_csv, write_text
-from ..search.executors import check_executor_available, open_executor
-from ..search.sweep import CELLS, csv_rows, finished_cells, markdown, run_sweep
-from ..search.sweep_spec import MAX_CELLS, load_spec
 from .args import add_executor_option
 
 
@@ -46,6 +44,10 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..search.executors import check_executor_available, open_executor
+    from ..search.sweep import CELLS, csv_rows, finished_cells, markdown, run_sweep
+    from ..search.sweep_spec import load_spec
+
     cells = load_spec(args.spec)
     check_executor_available(args.executor)
     if args.out == "":

@@ -7,14 +7,16 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
-from wmr_gym import SCENARIOS, Scenario
+from wmr_gym.catalog import PAPER_TORQUE_LIMIT
 from wmr_gym.robot_file import Robot, load_robot
-from wmr_gym.simulation import PAPER_TORQUE_LIMIT, sampling
 
 from ..errors import InputError
-from ..files.path_csv import load_path_scenario
 from .args import positive_float, torque_limit_arg
+
+if TYPE_CHECKING:
+    from wmr_gym import Scenario
 
 NOT_GIVEN = ...  # an option's default when "not given" differs from every value
 
@@ -104,6 +106,8 @@ def torque_limit_of(args: argparse.Namespace, robot: Robot | None) -> float | No
 def period_of(args: argparse.Namespace) -> float:
     """The control period [s] of ``--dt`` and ``--control-period``; InputError if it is not a
     whole number of steps."""
+    from wmr_gym.validation import sampling
+
     try:
         return sampling(args.dt, args.control_period)[0]
     except ValueError as exc:
@@ -130,6 +134,8 @@ def path_scenario(args: argparse.Namespace, robot: Robot | None, period: float) 
                     f"--{option.replace('_', '-')} goes with --path, which is not given"
                 )
         return None
+    from ..files.path_csv import load_path_scenario
+
     start = None if args.path_start is None else _posture(args.path_start)
     return load_path_scenario(args.path, args.speed, start, robot, period, option="--path")
 
@@ -139,4 +145,6 @@ def named_scenarios(names: list[str], robot: Robot | None) -> list[str | Scenari
     plant and realism, under the built-in name)."""
     if robot is None:
         return list(names)
+    from wmr_gym import SCENARIOS
+
     return [SCENARIOS[n].with_options(plant=robot.params, realism=robot.realism) for n in names]

@@ -21,34 +21,28 @@ import os
 import sys
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import wmr_gym
-from wmr_gym.controllers import CONTROLLERS
-from wmr_gym.cost import AGGREGATES
-from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
-from wmr_gym.scenario_sets import SETS
+from wmr_gym.catalog import AGGREGATES, CONTROLLER_NAMES, SCENARIO_NAMES, SETS
+from wmr_gym.catalog import MAX_VARIANTS as MAX_SET_VARIANTS
 
+from ..defaults import (
+    DEFAULT_BUDGET,
+    DEFAULT_HELD_OUT,
+    DEFAULT_VARIANTS,
+    OPTIMIZERS,
+    PAPER_SCENARIOS,
+)
 from ..errors import InputError, SettingError
-from ..files.gains import resolve_gains_arg
 from ..files.lock import folder_lock
-from ..files.path_csv import feedforward_warning
 from ..files.probe import probe_folder
 from ..interrupts import INTERRUPTED_STATUS
-from ..report.tables import gains_table, metrics_table
-from ..search.checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
-from ..search.executors import check_executor_available, open_executor
-from ..search.held_out import DEFAULT_HELD_OUT, robust_held_out
-from ..search.loop import run_search
-from ..search.optimizers import OPTIMIZERS
-from ..search.settings import (
-    DEFAULT_BUDGET,
-    DEFAULT_VARIANTS,
-    PAPER_SCENARIOS,
-    SearchConfig,
-)
-from ..search.state import SearchResult
 from . import task
 from .args import add_executor_option, int_in, option_of, seed_arg
+
+if TYPE_CHECKING:
+    from ..search.settings import SearchConfig
+    from ..search.state import SearchResult
 
 # The options that go with --scenario-set, and their defaults there.
 SET_OPTIONS = {
@@ -70,15 +64,15 @@ def add_parser(sub) -> None:
             "two objectives, the tracking part (ITAE) and the energy part of that cost."
         ),
     )
-    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    p.add_argument("--controller", required=True, choices=CONTROLLER_NAMES)
     p.add_argument("--optimizer", default="cmaes", choices=OPTIMIZERS)
     p.add_argument(
         "--scenario",
         action="append",
-        choices=list(wmr_gym.SCENARIOS),
+        choices=SCENARIO_NAMES,
         metavar="NAME",
         help=f"scenario (repeatable; default: {' and '.join(PAPER_SCENARIOS)}); "
-        f"one of {', '.join(wmr_gym.SCENARIOS)}",
+        f"one of {', '.join(SCENARIO_NAMES)}",
     )
     p.add_argument(
         "--scenario-set",
@@ -177,6 +171,10 @@ def add_parser(sub) -> None:
 def config_from_args(args: argparse.Namespace) -> SearchConfig:
     """The search the arguments describe, checked (:class:`SearchConfig` checks every setting);
     InputError naming the first problem by its option."""
+    from ..files.gains import resolve_gains_arg
+    from ..files.path_csv import feedforward_warning
+    from ..search.settings import SearchConfig
+
     given = [option for option, (name, _) in SET_OPTIONS.items() if getattr(args, name) is not None]
     robust = {}
     if args.scenario_set is None:
@@ -269,6 +267,12 @@ def default_out(config: SearchConfig) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..files.gains import resolve_gains_arg
+    from ..search.checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
+    from ..search.executors import check_executor_available, open_executor
+    from ..search.held_out import robust_held_out
+    from ..search.loop import run_search
+
     config = config_from_args(args)
     out = Path(args.out) if args.out is not None else default_out(config)
     if args.out == "":
@@ -340,6 +344,8 @@ def at_bounds_warning(edge: dict, config: SearchConfig) -> str:
 
 def print_result(result: SearchResult, out: Path) -> None:
     """The gains and metrics tables of the hand-tuned and the tuned gains, on stdout."""
+    from ..report.tables import gains_table, metrics_table
+
     s = result.summary
     config = result.config
     head = (

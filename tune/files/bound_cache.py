@@ -19,10 +19,12 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import wmr_gym
-from wmr_gym import Scenario
-from wmr_gym.scenario_records import scenario_record
+
+if TYPE_CHECKING:
+    from wmr_gym import Scenario
 
 UNAVAILABLE = (
     'bound n/a: python -m tune bound --scenario {scenario} (pip install "wmr-gym[bounds]")'
@@ -51,6 +53,8 @@ def task_tag(scenario: str | Scenario) -> str:
     """The part of a cache file's name that tells a scenario of one's own (another robot, a
     path of one's own) from the built-in one of its name: empty for a built-in scenario, else
     ``-task`` and a digest of its record (:mod:`wmr_gym.scenario_records`)."""
+    from wmr_gym.scenario_records import scenario_record
+
     record = scenario_record(scenario)
     if isinstance(record, str):
         return ""
@@ -170,6 +174,8 @@ def _check_task(doc: dict, scenario: str | Scenario, torque_limit: float, window
     span = _positive(doc, "window")
     if window is not None and abs(span - window) > 1e-9 * max(1.0, window):
         raise BadCache(f"window {span!r} is not {window!r}")
+    from wmr_gym.scenario_records import scenario_record
+
     record = scenario_record(scenario)
     own = None if isinstance(record, str) else json.loads(json.dumps(record))
     if doc.get("task") != own:

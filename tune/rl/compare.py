@@ -23,7 +23,6 @@ from . import config
 from .schedule import ErrorSchedule
 
 NAMED_SCENARIOS = ("paper-origin", "circle", "figure-eight")
-COMPARE_VARIANTS = 32  # held-out variants a comparison scores on, by default
 VARIANT_METRICS = ("final_position_error", "itae_position", "diverged")
 TABLE_METRICS = (
     ("final_position_error", "final e_p [m]", "{:.4g}"),

@@ -27,9 +27,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from wmr_gym.catalog import PAPER_TORQUE_LIMIT
 from wmr_gym.robot_file import Robot
 
-from ..search.settings import PAPER_TORQUE_LIMIT
 from .features import FEATURE_NAMES, FINE_SCALE, ReferenceRates
 
 TRAIN_SET = "nominal"  # training split of this set; its held-out split scores the policies

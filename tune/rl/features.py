@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from wmr_gym.envs.observation import GAINS_NAMES, OBS, TRACKING_NAMES
+from wmr_gym.envs.observation_names import GAINS_NAMES, OBS, TRACKING_NAMES
 
 FEATURE_NAMES = ("v_error", "omega_error", "v_r_dot", "omega_r_dot", "e3", "e1_fine", "e2_fine")
 FINE_SCALE = 0.05  # m: the position error where the fine features saturate

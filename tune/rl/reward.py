@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from wmr_gym.envs.observation import OBS
+from wmr_gym.envs.observation_names import OBS
 
 HEADING_WEIGHT = 0.2  # per rad, the tuner's heading weight relative to position
 EFFORT_WEIGHT = 0.01  # per unit squared action: a tie-breaker towards smooth torques

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from wmr_gym.controllers import Gains, gains_class
-from wmr_gym.envs.observation import OBS
+from wmr_gym.envs.observation_names import OBS
 from wmr_gym.policies import run_policies
 
 from ..errors import InputError

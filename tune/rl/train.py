@@ -21,7 +21,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from wmr_gym.controllers import Gains
-from wmr_gym.envs.observation import GAINS_NAMES, OBS
+from wmr_gym.envs.observation_names import GAINS_NAMES, OBS
 from wmr_gym.params import RobotParams
 from wmr_gym.robot_file import Robot
 from wmr_gym.sb3 import WMRVecEnv

@@ -20,6 +20,7 @@ import wmr_gym
 from wmr_gym import RobotParams, ScenarioSet, cost_from_metrics
 from wmr_gym.controllers import gains_class
 
+from ..defaults import DEFAULT_HELD_OUT
 from ..files.writers import write_json
 from .checkpoint import CHECKPOINT
 from .executors import Executor
@@ -35,7 +36,6 @@ HELD_OUT_METRICS = (
     "final_position_error",
     "energy",
 )
-DEFAULT_HELD_OUT = 100  # variants a robust search's gains are scored on
 STATISTICS = {
     "median": lambda values: float(np.median(values)),
     "p95": lambda values: float(np.percentile(values, 95)),

@@ -15,23 +15,21 @@ import dataclasses
 from dataclasses import asdict, dataclass, field
 
 from wmr_gym import SCENARIOS, CostWeights, RobotParams, Scenario, ScenarioSet
+from wmr_gym.catalog import PAPER_TORQUE_LIMIT
 from wmr_gym.controllers import CONTROLLERS, gains_class
 from wmr_gym.cost import AGGREGATE_LABELS, check_aggregate, parse_risk
 from wmr_gym.scenario_records import scenario_record
 from wmr_gym.scenario_sets import MAX_VARIANTS as MAX_SET_VARIANTS
 from wmr_gym.scenario_sets import SETS
-from wmr_gym.simulation import PAPER_TORQUE_LIMIT, sampling
-from wmr_gym.validation import integer, positive, seed_value
+from wmr_gym.validation import integer, positive, sampling, seed_value
 
+from ..defaults import DEFAULT_BUDGET, DEFAULT_VARIANTS, PAPER_SCENARIOS
 from ..errors import SettingError
 from .executors import Executor
 from .objective import Objective, free_gains
 from .optimizers import OPTIMIZERS, SIGMA0, default_popsize, min_popsize
 from .references import reference_costs
 
-PAPER_SCENARIOS = ("paper-origin", "paper-offset")
-DEFAULT_BUDGET = 1500
-DEFAULT_VARIANTS = 32  # training variants of a robust search
 NSGA2_OBJECTIVES = ("tracking_cost", "energy_cost")
 # Work caps, checked before any work. A generation's batched rollout needs about 1.5 kB per
 # candidate and scenario (15 MB per scenario at the popsize cap, plus the optimiser's own

@@ -37,6 +37,7 @@ from wmr_gym.controllers import CONTROLLERS, gains_class
 from wmr_gym.robot_file import load_robot
 from wmr_gym.validation import positive
 
+from ..defaults import MAX_CELLS
 from ..errors import InputError, SettingError
 from ..files.path_csv import load_path_scenario
 from .optimizers import OPTIMIZERS, default_popsize
@@ -54,7 +55,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - the conditional dependency of Python 3.10
     import tomli as tomllib
 
-MAX_CELLS = 1000  # searches in one sweep
 MAX_SPEC_BYTES = 1_000_000
 MAX_SHOWN = 60  # characters of a value or key shown in a message
 

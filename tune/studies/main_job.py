@@ -24,6 +24,7 @@ from pathlib import Path
 from wmr_gym.controllers import CONTROLLERS, gains_class
 from wmr_gym.cost import AGGREGATE_LABELS
 
+from ..defaults import Budgets
 from ..files import bound_cache
 from ..files.writers import write_text
 from ..report.tables import gains_table, metrics_table
@@ -38,15 +39,6 @@ RATIO_COLUMNS = (
     ("track_ratio", "track / bound", "{:.3g}"),
     ("cost_ratio", "cost / bound", "{:.3g}"),
 )
-
-
-@dataclass(frozen=True)
-class Budgets:
-    """Evaluations of the main job's searches: ``main`` on both paper scenarios (each
-    evaluation one candidate on both), ``origin`` on paper-origin alone."""
-
-    main: int = 2000
-    origin: int = 1500
 
 
 @dataclass

@@ -20,7 +20,6 @@ from ..search.sweep import run_sweep
 from ..search.sweep_spec import Cell, expand
 
 DEFAULT_OUT = Path("results") / "optimizer_comparison.md"
-MAX_SEEDS = 100  # runs per optimiser and controller
 
 
 def optimizer_sweep(

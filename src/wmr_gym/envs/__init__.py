@@ -6,39 +6,31 @@
 
 Both have a native vector env: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")`` returns a :class:`WMRVectorEnv`.
+
+The classes load on first use (registration needs only :mod:`wmr_gym.envs.ids`).
 """
 
 from __future__ import annotations
 
-import gymnasium
+from typing import Any
 
-from ..scenarios import get_scenario
-from .core import DEFAULT_CONTROL_PERIOD, DEFAULT_DECISION_PERIOD
-from .vector_env import WMRVectorEnv
-from .wmr_env import WMREnv
+from .ids import ENV_IDS, GAINS_ID, TORQUE_ID, register_envs
 
-TORQUE_ID = "wmr_gym/WMRTorque-v0"
-GAINS_ID = "wmr_gym/WMRGains-v0"
-ENV_IDS = (TORQUE_ID, GAINS_ID)
+register_envs()
+
+_LAZY = {"WMREnv": "wmr_env", "WMRVectorEnv": "vector_env"}
 
 
-def _register() -> None:
-    """Register both ids; the time limit is the default scenario's horizon in decisions."""
-    duration = get_scenario("paper-origin").duration
-    for env_id, controller, period in (
-        (TORQUE_ID, "torque", DEFAULT_CONTROL_PERIOD),
-        (GAINS_ID, "backstepping", DEFAULT_DECISION_PERIOD),
-    ):
-        if env_id not in gymnasium.registry:
-            gymnasium.register(
-                id=env_id,
-                entry_point="wmr_gym.envs.wmr_env:WMREnv",
-                vector_entry_point="wmr_gym.envs.vector_env:WMRVectorEnv",
-                max_episode_steps=round(duration / period),
-                kwargs={"controller": controller},
-            )
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-_register()
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = ["ENV_IDS", "GAINS_ID", "TORQUE_ID", "WMREnv", "WMRVectorEnv"]

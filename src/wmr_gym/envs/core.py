@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .. import kernel
+from ..catalog import PAPER_TORQUE_LIMIT
 from ..controllers import Gains, gains_class
 from ..cost import CostWeights
 from ..jit import bind
@@ -36,8 +37,16 @@ from ..realism import Realism
 from ..robot_file import Robot, load_robot
 from ..scenario_sets import ScenarioSet
 from ..scenarios import Scenario, check_posture, get_scenario
-from ..simulation import PAPER_TORQUE_LIMIT, build_batch, validate_dt, validate_torque_limit
-from ..validation import finite_vector, one_of, positive, whole_steps
+from ..simulation import build_batch
+from ..validation import (
+    finite_vector,
+    one_of,
+    positive,
+    validate_dt,
+    validate_torque_limit,
+    whole_steps,
+)
+from .ids import DEFAULT_CONTROL_PERIOD, DEFAULT_DECISION_PERIOD
 from .observation import (
     FLAG,
     VALUE,
@@ -54,8 +63,6 @@ MODES = ("torque", "backstepping", "pid")
 # N m per wheel, torque mode: the paper's 0.3 N m (its PID torque peak), the limit the tuner,
 # the bounds and the learned baselines are scored at, so that an env scores the same robot.
 DEFAULT_TORQUE_LIMIT = PAPER_TORQUE_LIMIT
-DEFAULT_CONTROL_PERIOD = 0.01  # s, torque mode
-DEFAULT_DECISION_PERIOD = 0.1  # s, gains mode
 DEFAULT_MAX_POSITION_ERROR = 50.0  # m
 
 

@@ -34,11 +34,7 @@ from ..kernel import (
 from ..layouts import index_table
 from ..realism import REALISM
 from ..references import reference_frame
-
-TRACKING_NAMES = ("e1", "e2", "sin_e3", "cos_e3", "v", "omega", "v_r", "omega_r")
-GAINS_NAMES = (*TRACKING_NAMES, "z1", "z2")
-OBS = index_table("Observation", GAINS_NAMES)  # the tracking entries lead in both modes
-BOUNDED_NAMES = ("sin_e3", "cos_e3")  # in [-1, 1]; every other entry is unbounded
+from .observation_names import BOUNDED_NAMES, GAINS_NAMES, OBS, TRACKING_NAMES
 
 # Per-member episode flags: ``active`` members step (the others restart this step); the end
 # flags of the last step.

@@ -9,22 +9,11 @@ from __future__ import annotations
 import argparse
 import time
 
-import wmr_gym
-from wmr_gym.policies import FixedGains
-
+from ...defaults import COMPARE_VARIANTS
 from ...errors import InputError
-from ...files.gains import resolve_gains_arg
 from ...files.probe import probe_folder
 from ...interrupts import deferred
 from ...rl import config, require_rl_extra
-from ...rl.compare import (
-    COMPARE_VARIANTS,
-    NAMED_SCENARIOS,
-    markdown_tables,
-    score_rows,
-    write_comparison,
-)
-from ...rl.schedule import load_schedule
 from ..args import int_in, seed_arg
 
 
@@ -61,6 +50,13 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import wmr_gym
+    from wmr_gym.policies import FixedGains
+
+    from ...files.gains import resolve_gains_arg
+    from ...rl.compare import NAMED_SCENARIOS, markdown_tables, score_rows, write_comparison
+    from ...rl.schedule import load_schedule
+
     models = {
         name: path
         for name, path in (

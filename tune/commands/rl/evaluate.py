@@ -9,14 +9,13 @@ import argparse
 import math
 import os
 
-import wmr_gym
+from wmr_gym.catalog import SCENARIO_NAMES
 from wmr_gym.robot_file import Robot
 
 from ...errors import InputError
 from ...files.probe import probe_file, refuse_same_file
 from ...files.writers import write_csv
 from ...rl import require_rl_extra
-from ...rl.policy import load_policy
 from ..printing import print_result
 from ..task import add_path_options, path_scenario, robot_of
 
@@ -29,7 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--scenario",
         default=None,
-        choices=list(wmr_gym.SCENARIOS),
+        choices=SCENARIO_NAMES,
         help="a built-in scenario (default paper-origin, unless --path)",
     )
     add_path_options(p)
@@ -61,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--scenario and --path exclude each other; give one")
     scenario = scenario or args.scenario or "paper-origin"
     name = scenario if isinstance(scenario, str) else scenario.name
+    from ...rl.policy import load_policy
+
     policy, doc = load_policy(args.model)
     from wmr_gym.policies import run_policy
 

@@ -11,20 +11,12 @@ from __future__ import annotations
 import argparse
 import time
 
-from tqdm import tqdm
-
-from wmr_gym.scenario_sets import ScenarioSet
-
-from ...files.gains import resolve_gains_arg
+from ...defaults import DEFAULT_VARIANTS  # as the tuned gains of results/rl/tuned-backstepping
 from ...files.lock import folder_lock
 from ...files.probe import probe_file, probe_folder
 from ...files.writers import write_json
 from ...interrupts import deferred
 from ...rl import config
-from ...rl.schedule import SCHEDULE_FILE, fit_schedule, schedule_document
-from ...search.settings import (
-    DEFAULT_VARIANTS,  # as the tuned gains of results/rl/tuned-backstepping
-)
 from ..args import int_in, seed_arg
 
 MAX_EVALUATIONS = 1_000_000
@@ -61,6 +53,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from wmr_gym.scenario_sets import ScenarioSet
+
+    from ...files.gains import resolve_gains_arg
+    from ...rl.schedule import SCHEDULE_FILE, schedule_document
+
     centre = resolve_gains_arg(args.centre_gains, config.GAINS_CONTROLLER)
     out = probe_folder("--out", args.out)
     probe_file("--out", out / SCHEDULE_FILE)  # a folder or a FIFO there: refused before the fit
@@ -82,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _fit(args: argparse.Namespace, centre, variants) -> tuple:
     """The CMA-ES fit of the schedule with a progress bar, and its wall time [s]."""
+    from tqdm import tqdm
+
+    from ...rl.schedule import fit_schedule
+
     bar = tqdm(total=args.evaluations, unit="eval", disable=args.no_progress)
 
     def progress(done: int, best: float) -> None:

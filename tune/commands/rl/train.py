@@ -17,19 +17,13 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
-from wmr_gym.controllers import CONTROLLERS
-from wmr_gym.scenario_sets import SETS
+from wmr_gym.catalog import CONTROLLER_NAMES, SETS
 
 from ...errors import InputError
-from ...files.gains import resolve_gains_arg
 from ...files.lock import folder_lock
 from ...files.probe import probe_folder
 from ...interrupts import deferred
 from ...rl import config, require_rl_extra
-from ...rl.outputs import OUTPUTS, VALIDATION_FILE, write_outputs
-from ...rl.schedule import check_fits, load_schedule
 from .. import task
 from ..args import int_in, seed_arg
 
@@ -44,7 +38,7 @@ def add_parser(sub) -> None:
     p.add_argument("--env", required=True, choices=config.ENVS)
     p.add_argument(
         "--controller",
-        choices=list(CONTROLLERS),
+        choices=CONTROLLER_NAMES,
         default=None,
         help=f"gains mode: the scheduled controller (default {config.GAINS_CONTROLLER})",
     )
@@ -103,6 +97,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ...files.gains import resolve_gains_arg
+    from ...rl.outputs import OUTPUTS, VALIDATION_FILE, write_outputs
+
     if args.env == "torque":
         for option, value in (
             ("--controller", args.controller),
@@ -179,6 +178,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _warm_start_schedule(path: str, algo: str, env: str, controller: str, centre):
     """The error schedule of ``--warm-start``, checked against the policy it starts."""
+    from ...rl.schedule import check_fits, load_schedule
+
     if (algo, env) != ("ppo", "gains"):
         raise InputError(
             f"--warm-start is for --algo ppo --env gains, not --algo {algo} --env {env}"

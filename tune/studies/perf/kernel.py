@@ -8,8 +8,6 @@ import numpy as np
 
 import wmr_gym
 
-MAX_REPEATS = 1000  # timed repeats of each measurement
-
 
 def best_time(fn, repeats: int) -> float:
     """The shortest wall time [s] of ``repeats`` calls of ``fn()`` (the machine is shared: the

@@ -1,0 +1,42 @@
+"""One BLAS kernel family on every x86-64 CPU, so that a search gives the same numbers on every
+machine.
+
+OpenBLAS (numpy's and SciPy's) chooses its kernels by the CPU when it loads, and the kernel
+families round differently. pycma's eigendecomposition and matrix products go through it, so a
+search's candidates drift apart between CPUs: after 600 evaluations of ``python -m tune tune
+--controller backstepping`` k1 was 5.334172855011348 under the ``Prescott`` kernels and
+5.334172855011639 under ``Haswell``, and after 2,000 the gains differ by 1 %. The kernel itself
+uses no BLAS and is not affected.
+
+:func:`pin_blas` sets ``OPENBLAS_CORETYPE=Prescott`` (SSE3, which every x86-64 CPU has) before
+numpy loads. It runs when ``tune`` is imported, so ``python -m tune`` and the workers of a Dask or
+Ray sweep (which inherit the environment) all use it. The search's matrices are a few gains
+across, so the slower kernels cost nothing measurable there (``python -m tune perf``).
+``WMR_GYM_NATIVE_BLAS=1`` keeps the CPU's own choice. Python code that imports numpy before
+``tune`` gets the CPU's choice too: set ``OPENBLAS_CORETYPE=Prescott`` in the environment for
+the committed numbers.
+
+Other architectures (arm64, Apple's Accelerate) have their own kernels; their figures agree to
+the tolerance the README states.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+
+CORETYPE = "Prescott"
+NATIVE_VARIABLE = "WMR_GYM_NATIVE_BLAS"
+X86_64 = ("x86_64", "amd64")
+
+
+def pin_blas() -> str | None:
+    """Set ``OPENBLAS_CORETYPE`` to :data:`CORETYPE` if numpy has not loaded yet, the machine is
+    x86-64 and ``WMR_GYM_NATIVE_BLAS`` is not set; the core type set, or None."""
+    if "numpy" in sys.modules or os.environ.get(NATIVE_VARIABLE, "") not in ("", "0"):
+        return None
+    if platform.machine().lower() not in X86_64:
+        return None
+    os.environ["OPENBLAS_CORETYPE"] = CORETYPE
+    return CORETYPE
