@@ -114,7 +114,7 @@ def test_main_job_refuses_a_results_latest_that_is_a_file(tmp_path, capsys, monk
     monkeypatch.chdir(tmp_path)
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "latest").write_text("not a folder")
-    monkeypatch.setattr(main_job, "run_search", lambda *a, **k: pytest.fail("work started"))
+    monkeypatch.setattr(main_job, "run_searches", lambda *a, **k: pytest.fail("work started"))
     assert main([]) == 2
     one_line_error(capsys, "'results/latest' exists and is not a folder")
     assert (tmp_path / "results" / "latest").read_text() == "not a folder"
@@ -489,17 +489,20 @@ def test_evaluate_reports_a_non_finite_metric_as_diverged_on_one_line(tmp_path, 
 
 
 def test_a_search_whose_runs_give_non_finite_metrics_writes_and_prints_valid_json(tmp_path, capsys):
-    real = wmr_gym.rollout_many
+    from wmr_gym import simulation
+
+    real = simulation.rollout_requests
 
     def infinite_energy_for_the_first(*args, **kwargs):
-        metrics = real(*args, **kwargs)
-        metrics["energy"][0, :] = np.inf
-        metrics["diverged"][0, :] = True
-        return metrics
+        results = real(*args, **kwargs)
+        for metrics in results:
+            metrics["energy"][0, :] = np.inf
+            metrics["diverged"][0, :] = True
+        return results
 
     out = tmp_path / "run"
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(wmr_gym, "rollout_many", infinite_energy_for_the_first)
+        mp.setattr(simulation, "rollout_requests", infinite_energy_for_the_first)
         assert main([*TUNE, "--budget", "20", "--out", str(out), "--json"]) == 0
         doc = strict_json(capsys.readouterr().out)
         summary = strict_json((out / "summary.json").read_text())
@@ -540,9 +543,20 @@ def test_sigint_while_the_main_job_writes_a_search_stops_the_main_job(
     sigint_while_writing(monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         main_job.run_main_job(out=tmp_path, budgets=main_job.Budgets(20, 10), progress=False)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["backstepping"]
-    searched = ["tune", "--controller", "backstepping", "--budget", "20"]  # the main job's first
-    assert "summary.json" in outputs_complete_or_absent(tmp_path / "backstepping", searched)
+    # the four searches run in lockstep: each folder holds its checkpoint; the first one's
+    # outputs are written whole (the SIGINT as it starts asks to stop), then the second SIGINT, as
+    # the next one starts writing, stops the job at once, every file whole or absent
+    searches = {
+        "backstepping": ["--controller", "backstepping", "--budget", "20"],
+        "backstepping-paper-origin": ["--controller", "backstepping", "--budget", "10"],
+        "pid": ["--controller", "pid", "--budget", "20"],
+        "pid-paper-origin": ["--controller", "pid", "--budget", "10"],
+    }
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(searches)
+    for folder, options in searches.items():
+        scenarios = ["--scenario", "paper-origin"] if folder.endswith("paper-origin") else []
+        present = outputs_complete_or_absent(tmp_path / folder, ["tune", *options, *scenarios])
+        assert ("summary.json" in present) == (folder == "backstepping"), (folder, present)
     assert not (tmp_path / "table.md").exists()
 
 

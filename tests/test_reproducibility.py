@@ -8,8 +8,10 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -69,3 +71,43 @@ def _core_loaded(native: bool) -> str:
 def test_the_pin_overrides_the_cpus_choice_unless_native_is_asked():
     assert _core_loaded(native=True) == "Core: Sandybridge"
     assert _core_loaded(native=False) != "Core: Sandybridge"
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _without_wall_times(path: Path) -> object:
+    """A main-job output with its wall times left out (the only figures that vary)."""
+    text = path.read_text() if path.suffix != ".png" else None
+    if path.suffix == ".json":
+        doc = json.loads(text)
+        doc.pop("wall_time_s", None)
+        return doc
+    if path.suffix == ".csv":
+        rows = [line.split(",") for line in text.splitlines()]
+        if "wall_time_s" in rows[0]:
+            j = rows[0].index("wall_time_s")
+            rows = [[v for k, v in enumerate(r) if k != j] for r in rows]
+        return rows
+    if path.suffix == ".md":
+        return re.sub(r"Wall time [0-9.]+ s", "", text)
+    return path.read_bytes()
+
+
+@pytest.mark.slow
+def test_the_main_job_reproduces_the_committed_results_latest(tmp_path):
+    """``python -m tune`` on this machine type writes ``results/latest`` byte for byte, but for
+    wall times (the checkpoints are not committed; about a minute: kept out of the default
+    run)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env.pop(NATIVE_VARIABLE, None)
+    (tmp_path / "results").mkdir()
+    bounds = ROOT / "results" / "bounds"
+    (tmp_path / "results" / "bounds").symlink_to(bounds)  # the main job reads the bound cache
+    subprocess.run(
+        [sys.executable, "-m", "tune"], cwd=tmp_path, env=env, check=True, capture_output=True
+    )
+    committed = ROOT / "results" / "latest"
+    for path in sorted(p for p in committed.rglob("*") if p.is_file() and p.suffix != ".npz"):
+        fresh = tmp_path / "results" / "latest" / path.relative_to(committed)
+        assert _without_wall_times(fresh) == _without_wall_times(path), path

@@ -397,6 +397,19 @@ def _is_real(value: Any) -> bool:
     )
 
 
+@dataclass(frozen=True)
+class RolloutRequest:
+    """One :func:`rollout_many` call's arguments, for :func:`rollout_requests`."""
+
+    scenarios: Sequence[str | Scenario]
+    controller: str
+    gains: Any
+    torque_limit: float | None = None
+    dt: float = 1e-3
+    nominal: RobotParams | None = None
+    control_period: float | None = None
+
+
 def rollout_many(
     scenarios: Sequence[str | Scenario],
     controller: str,
@@ -414,39 +427,109 @@ def rollout_many(
     :func:`rollout`). Scenarios of different durations are run in one call per duration;
     ``dt`` and ``control_period`` [s] as in :func:`simulate`.
     """
-    cls = gains_class(controller)
-    g = np.atleast_2d(_real_gain_array(gains))
-    if g.ndim != 2 or g.shape[1] != len(cls.names()):
-        raise ValueError(
-            f"{controller} gains must have shape (P, {len(cls.names())}) in the order "
-            f"{cls.names()}, got {np.shape(gains)}"
-        )
-    if g.shape[0] == 0:
-        raise ValueError(f"{controller} gains must have at least one row, got shape {g.shape}")
-    if g.shape[0] * len(scenarios) > kernel.MAX_MEMBERS:
-        raise ValueError(
-            f"{g.shape[0]} gain rows x {len(scenarios)} scenarios is more than the "
-            f"{kernel.MAX_MEMBERS} members a batch may have"
-        )
-    resolved = [get_scenario(s) for s in scenarios]
-    if not resolved:
-        raise ValueError("at least one scenario is needed")
-    P, S = g.shape[0], len(resolved)
-    out = np.empty((P, S, kernel.N_METRICS))
-    for duration in sorted({s.duration for s in resolved}):
-        cols = [j for j, s in enumerate(resolved) if s.duration == duration]
-        pairs = [resolved[j] for _ in range(P) for j in cols]
-        b = build_batch(
-            pairs,
-            controller,
-            np.repeat(g, len(cols), axis=0),
-            torque_limit=torque_limit,
-            dt=dt,
-            nominal=nominal,
-            control_period=control_period,
-        )
-        out[:, cols, :] = run_batch(b).metrics.reshape(P, len(cols), kernel.N_METRICS)
-    metrics = metrics_to_dict(out)
+    request = RolloutRequest(
+        tuple(scenarios), controller, gains, torque_limit, dt, nominal, control_period
+    )
+    metrics = rollout_requests([request])[0]
     if _squeeze:
         metrics = {k: v[:, 0] for k, v in metrics.items()}
     return metrics
+
+
+def rollout_requests(requests: Sequence[RolloutRequest]) -> list[dict]:
+    """:func:`rollout_many` of each request, the members of all of them that can share a kernel
+    call (the same controller, timing, horizon and build, ideal or realistic) in one call: many
+    small searches advance in lockstep as one batch, which keeps the kernel's threads busy. Each
+    member is integrated on its own, so every figure is the one of a separate call, to the bit."""
+    plans = [_plan(r) for r in requests]
+    outs = [np.empty((g.shape[0], len(resolved), kernel.N_METRICS)) for g, resolved, _ in plans]
+    calls: dict[tuple, list[tuple[int, list[int], Batch]]] = {}
+    for i, (g, resolved, r) in enumerate(plans):
+        P = g.shape[0]
+        for duration in sorted({s.duration for s in resolved}):
+            cols = [j for j, s in enumerate(resolved) if s.duration == duration]
+            b = build_batch(
+                [resolved[j] for _ in range(P) for j in cols],
+                r.controller,
+                np.repeat(g, len(cols), axis=0),
+                torque_limit=r.torque_limit,
+                dt=r.dt,
+                nominal=r.nominal,
+                control_period=r.control_period,
+            )
+            key = (r.controller, b.horizon, b.imperfections is None)
+            calls.setdefault(key, []).append((i, cols, b))
+    for parts in calls.values():
+        for group in _within_cap(parts):
+            metrics = run_batch(_merged([b for _, _, b in group])).metrics
+            start = 0
+            for i, cols, b in group:
+                block = metrics[start : start + b.size]
+                outs[i][:, cols, :] = block.reshape(-1, len(cols), kernel.N_METRICS)
+                start += b.size
+    return [metrics_to_dict(out) for out in outs]
+
+
+def _plan(r: RolloutRequest) -> tuple[np.ndarray, list[Scenario], RolloutRequest]:
+    """A request's gain rows and scenarios, checked as :func:`rollout_many` promises."""
+    cls = gains_class(r.controller)
+    g = np.atleast_2d(_real_gain_array(r.gains))
+    if g.ndim != 2 or g.shape[1] != len(cls.names()):
+        raise ValueError(
+            f"{r.controller} gains must have shape (P, {len(cls.names())}) in the order "
+            f"{cls.names()}, got {np.shape(r.gains)}"
+        )
+    if g.shape[0] == 0:
+        raise ValueError(f"{r.controller} gains must have at least one row, got shape {g.shape}")
+    if g.shape[0] * len(r.scenarios) > kernel.MAX_MEMBERS:
+        raise ValueError(
+            f"{g.shape[0]} gain rows x {len(r.scenarios)} scenarios is more than the "
+            f"{kernel.MAX_MEMBERS} members a batch may have"
+        )
+    resolved = [get_scenario(s) for s in r.scenarios]
+    if not resolved:
+        raise ValueError("at least one scenario is needed")
+    return g, resolved, r
+
+
+def _within_cap(parts: list) -> list[list]:
+    """``parts`` (each ``(request, columns, batch)``) in consecutive groups of at most
+    ``kernel.MAX_MEMBERS`` members."""
+    groups: list[list] = [[]]
+    size = 0
+    for part in parts:
+        if groups[-1] and size + part[2].size > kernel.MAX_MEMBERS:
+            groups.append([])
+            size = 0
+        groups[-1].append(part)
+        size += part[2].size
+    return groups
+
+
+def _merged(batches: list[Batch]) -> Batch:
+    """One batch of the members of ``batches`` (which share their controller, horizon and
+    build), in order."""
+    if len(batches) == 1:
+        return batches[0]
+    first = batches[0]
+    members = kernel.Members(
+        first.members.controller,
+        *(
+            np.concatenate([getattr(b.members, f) for b in batches])
+            for f in kernel.Members._fields[1:]
+        ),
+    )
+    imperfections = None
+    if first.imperfections is not None:
+        imperfections = kernel.Imperfections(
+            *(
+                np.concatenate([getattr(b.imperfections, f) for b in batches])
+                for f in kernel.Imperfections._fields
+            )
+        )
+    return Batch(
+        members=members,
+        state0=np.concatenate([b.state0 for b in batches]),
+        horizon=first.horizon,
+        imperfections=imperfections,
+    )

@@ -31,8 +31,10 @@ from typing import Any
 import numpy as np
 
 import wmr_gym
+from wmr_gym import simulation
 from wmr_gym.background import Background
 from wmr_gym.controllers import CONTROLLERS, gains_class
+from wmr_gym.simulation import RolloutRequest
 
 from ..errors import InputError
 from ..interrupts import sigint_ignored
@@ -73,6 +75,14 @@ class LocalExecutor:
         ]
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
+    def rollout_requests(self, requests: Sequence[RolloutRequest]) -> list[dict]:
+        """:func:`wmr_gym.simulation.rollout_requests`: the requests' members in shared kernel
+        calls, or, above ``LOCAL_CHUNK_RUNS`` runs in all, each request chunked on its own."""
+        runs = sum(np.atleast_2d(r.gains).shape[0] * len(r.scenarios) for r in requests)
+        if runs <= LOCAL_CHUNK_RUNS:
+            return simulation.rollout_requests(requests)
+        return [self.rollout_many(*_arguments(r)[0], **_arguments(r)[1]) for r in requests]
+
     def imap_unordered(self, fn: Callable, items: Sequence) -> Iterator[tuple[int, Any]]:
         for i, item in enumerate(items):
             yield i, fn(item)
@@ -85,6 +95,14 @@ class LocalExecutor:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _arguments(r: RolloutRequest) -> tuple[tuple, dict]:
+    """The positional and keyword arguments of ``rollout_many`` that ``r`` stands for."""
+    options = {"torque_limit": r.torque_limit, "dt": r.dt, "control_period": r.control_period}
+    if r.nominal is not None:
+        options["nominal"] = r.nominal
+    return (tuple(r.scenarios), r.controller, r.gains), options
 
 
 def _rollout_chunk(job: tuple) -> dict:
@@ -136,6 +154,10 @@ class _Distributed:
         jobs = [(scenarios, controller, g[a:b], options) for a, b in bounds]
         parts = self.map(_rollout_chunk, jobs)
         return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+
+    def rollout_requests(self, requests: Sequence[RolloutRequest]) -> list[dict]:
+        """Each request chunked over the workers on its own."""
+        return [self.rollout_many(*_arguments(r)[0], **_arguments(r)[1]) for r in requests]
 
     def imap_unordered(self, fn: Callable, items: Sequence) -> Iterator[tuple[int, Any]]:
         raise NotImplementedError

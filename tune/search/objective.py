@@ -32,6 +32,7 @@ import wmr_gym
 from wmr_gym import CostWeights, cost_from_metrics
 from wmr_gym.controllers import Gains, gains_class
 from wmr_gym.cost import aggregate_cost, check_aggregate, check_references, parse_risk, risk_cost
+from wmr_gym.simulation import RolloutRequest
 
 from ..errors import SettingError
 from .executors import Executor, LocalExecutor
@@ -213,17 +214,25 @@ class Objective:
         full[:, self.free] = self.cls.denormalize(coords, self.box)[:, self.free]
         return full
 
-    def evaluate_gains(self, gains: Any) -> Evaluation:
-        """Score (P, k) full gain arrays with one batched rollout over every scenario."""
-        g = np.atleast_2d(np.asarray(gains, dtype=float))
-        metrics = self.executor.rollout_many(
+    def request(self, gains: Any) -> RolloutRequest:
+        """The batched rollout that scores (P, k) full gain arrays on every scenario."""
+        return RolloutRequest(
             self.scenarios,
             self.controller,
-            g,
+            np.atleast_2d(np.asarray(gains, dtype=float)),
             torque_limit=self.torque_limit,
             dt=self.dt,
             control_period=self.control_period,
         )
+
+    def evaluate_gains(self, gains: Any) -> Evaluation:
+        """Score (P, k) full gain arrays with one batched rollout over every scenario."""
+        request = self.request(gains)
+        return self.score(request, self.executor.rollout_requests([request])[0])
+
+    def score(self, request: RolloutRequest, metrics: dict) -> Evaluation:
+        """The Evaluation of ``request``'s gains from the metrics its rollout gave."""
+        g = request.gains
         scenario_cost = cost_from_metrics(metrics, self.weights)
         w = self.weights
         diverged = np.asarray(metrics["diverged"], dtype=bool)

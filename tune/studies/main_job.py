@@ -28,7 +28,7 @@ from ..defaults import Budgets
 from ..files import bound_cache
 from ..files.writers import write_text
 from ..report.tables import gains_table, metrics_table
-from ..search.loop import run_search
+from ..search.loop import run_searches
 from ..search.objective import Objective
 from ..search.settings import PAPER_SCENARIOS, PAPER_TORQUE_LIMIT, SearchConfig
 
@@ -104,26 +104,31 @@ def run_main_job(
     t0 = time.perf_counter()
     bounds = {name: bound_cache.cached(name, PAPER_TORQUE_LIMIT) for name in PAPER_SCENARIOS}
     job = MainJob(budgets, bounds, [], 0.0, aggregate=aggregate)
-    for controller in CONTROLLERS:
-        section = Section(controller, [("hand-tuned", gains_class(controller).paper().to_dict())])
-        runs = [
-            (
-                "tuned",
-                search_config(controller, PAPER_SCENARIOS, budgets.main, aggregate),
-                controller,
-            ),
+    runs = [  # (controller, label, settings, folder)
+        (c, label, config, folder)
+        for c in CONTROLLERS
+        for label, config, folder in (
+            ("tuned", search_config(c, PAPER_SCENARIOS, budgets.main, aggregate), c),
             (
                 "tuned on paper-origin",
-                search_config(controller, ("paper-origin",), budgets.origin),
-                f"{controller}-paper-origin",
+                search_config(c, ("paper-origin",), budgets.origin),
+                f"{c}-paper-origin",
             ),
-        ]
-        for label, config, folder in runs:
-            result = run_search(config, out / folder, progress=progress)
-            if result.status == "interrupted":
-                job.status, job.interrupted = "interrupted", out / folder
-                return job
-            section.gains.append((label, result.best_gains))
+        )
+    ]
+    # the four searches in lockstep: one batched rollout per generation of all of them
+    results = run_searches([r[2] for r in runs], [out / r[3] for r in runs], progress=progress)
+    interrupted = [
+        out / r[3] for r, res in zip(runs, results, strict=True) if res.status != "complete"
+    ]
+    if interrupted:
+        job.status, job.interrupted = "interrupted", interrupted[0]
+        return job
+    for controller in CONTROLLERS:
+        section = Section(controller, [("hand-tuned", gains_class(controller).paper().to_dict())])
+        for (c, label, _, _), result in zip(runs, results, strict=True):
+            if c == controller:
+                section.gains.append((label, result.best_gains))
         _score(section, bounds)
         job.sections.append(section)
     job.wall_s = time.perf_counter() - t0
