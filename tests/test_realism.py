@@ -125,8 +125,12 @@ def test_band_limited_disturbance_has_its_variance_and_correlation_time():
     sigma, cutoff, dt, n = 0.02, 2.0, 1e-3, 40000
     rz = Realism(disturbance="noise", disturbance_torque=(sigma, sigma), cutoff=cutoff).to_array()
     last = np.zeros(2)
-    seq = np.array([kernel.disturbance_torques(rz, np.uint64(3), k, dt, last) for k in range(n)])
     alpha = math.exp(-2 * math.pi * cutoff * dt)
+    ar = kernel.disturbance_filter(rz, dt)  # computed once per member
+    assert ar == (alpha, math.sqrt(1 - alpha * alpha))
+    seq = np.array(
+        [kernel.disturbance_torques(rz, np.uint64(3), k, dt, last, ar) for k in range(n)]
+    )
     assert seq[:, 0].std() == pytest.approx(sigma, rel=0.15)
     assert np.corrcoef(seq[:-1, 0], seq[1:, 0])[0, 1] == pytest.approx(alpha, abs=2e-3)
     assert abs(np.corrcoef(seq[:, 0], seq[:, 1])[0, 1]) < 0.1
@@ -252,3 +256,33 @@ def test_seeded_noise_does_not_depend_on_batch_size_position_threads_or_build():
 def test_bad_realism_options_raise_naming_them(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Realism(**kwargs)
+
+
+def test_the_ziggurat_strips_have_equal_areas_down_to_the_top():
+    """Marsaglia and Tsang's construction: every strip of the normal density's right half has the
+    same area, the base strip's taken with the tail beyond its edge."""
+    from scipy import stats
+
+    from wmr_gym.realism_kernel import AREA, DENSITY, EDGES, LAYERS, TAIL
+
+    rectangles = EDGES[1:LAYERS] * (DENSITY[2:] - DENSITY[1:LAYERS])
+    np.testing.assert_allclose(rectangles, AREA, rtol=1e-8)
+    base = TAIL * math.exp(-0.5 * TAIL**2) + math.sqrt(2 * math.pi) * stats.norm.sf(TAIL)
+    assert base == pytest.approx(AREA, rel=1e-8)
+    assert EDGES[LAYERS] == 0.0 and DENSITY[LAYERS] == 1.0
+
+
+def test_the_normal_draws_are_standard_normal_in_the_bulk_and_the_tail():
+    from scipy import stats
+
+    from wmr_gym.realism_kernel import TAIL
+
+    n = 200_000
+    draws = np.array([normal_draw(np.uint64(11), STREAM.v, k) for k in range(n)])
+    assert stats.kstest(draws, "norm").pvalue > 1e-3  # fixed seed: a fixed verdict
+    assert abs(draws.mean()) < 4 / math.sqrt(n)
+    assert draws.var() == pytest.approx(1.0, abs=4 * math.sqrt(2 / n))
+    for edge in (1.0, 2.0, TAIL, 4.0):  # the wedges and the tail carry their mass
+        p = 2 * stats.norm.sf(edge)
+        assert abs((np.abs(draws) > edge).mean() - p) < 4 * math.sqrt(p * (1 - p) / n), edge
+    assert (draws > 0).mean() == pytest.approx(0.5, abs=4 * math.sqrt(0.25 / n))

@@ -41,7 +41,7 @@ from .jit import jit, twin_builds
 from .layouts import index_table
 from .params import COEF
 from .realism import CONSTANT, NOISE, REALISM, STEP, STREAM
-from .realism_kernel import back_emf, friction_torque, normal_pair, sample_key, wheel_speeds
+from .realism_kernel import back_emf, friction_torque, sample_key, standard_normal, wheel_speeds
 from .references import reference_frame
 
 BACKSTEPPING, PID, TORQUE = 0, 1, 2
@@ -249,11 +249,12 @@ def kinematic_command(g, nominal, error, v, omega, ref):
 
 
 @jit
-def _errors(ref_kind, ref, t, s):
-    """Tracking errors at time t [s] of the state tuple ``s`` = (x, y, cos theta, sin theta,
-    ...) and the reference velocities: (e1, e2, cos e3, sin e3, e3, v_r, omega_r, v_r_dot,
+def _errors(frame, s):
+    """Tracking errors of the state tuple ``s`` = (x, y, cos theta, sin theta, ...) against the
+    reference ``frame`` (:func:`~wmr_gym.references.reference_frame` at the sample's time) and
+    the reference velocities: (e1, e2, cos e3, sin e3, e3, v_r, omega_r, v_r_dot,
     omega_r_dot)."""
-    x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = reference_frame(ref_kind, ref, t)
+    x_r, y_r, c_r, s_r, v_r, w_r, v_r_dot, w_r_dot = frame
     e1, e2, c3, s3 = frame_error(x_r - s[0], y_r - s[1], s[2], s[3], c_r, s_r)
     return e1, e2, c3, s3, angle_of(s3, c3), v_r, w_r, v_r_dot, w_r_dot
 
@@ -265,15 +266,12 @@ def measure(s, rz, seed, k):
     ``seed``)."""
     x, y, th, v, w = s
     key = sample_key(seed, k)
-    n_x, n_y = normal_pair(key, STREAM.x // 2)
-    n_theta, n_v = normal_pair(key, STREAM.theta // 2)
-    n_omega, _ = normal_pair(key, STREAM.omega // 2)
     return (
-        x + rz[REALISM.noise_x] * n_x,
-        y + rz[REALISM.noise_y] * n_y,
-        th + rz[REALISM.noise_theta] * n_theta,
-        v + rz[REALISM.noise_v] * n_v,
-        w + rz[REALISM.noise_omega] * n_omega,
+        x + rz[REALISM.noise_x] * standard_normal(key, STREAM.x),
+        y + rz[REALISM.noise_y] * standard_normal(key, STREAM.y),
+        th + rz[REALISM.noise_theta] * standard_normal(key, STREAM.theta),
+        v + rz[REALISM.noise_v] * standard_normal(key, STREAM.v),
+        w + rz[REALISM.noise_omega] * standard_normal(key, STREAM.omega),
     )
 
 
@@ -311,9 +309,19 @@ def _actuate(tau, velocity, rz, plant, delayed, k):
 
 
 @jit
-def disturbance_torques(rz, seed, k, dt, last):
+def disturbance_filter(rz, dt):
+    """(alpha, sqrt(1 - alpha^2)) of the noise disturbance's first-order filter at the cutoff
+    of the realism row ``rz`` and the control period ``dt`` [s]: once per member, not per
+    sample."""
+    alpha = math.exp(-2.0 * math.pi * rz[REALISM.cutoff] * dt)
+    return alpha, math.sqrt(1.0 - alpha * alpha)
+
+
+@jit
+def disturbance_torques(rz, seed, k, dt, last, ar):
     """(tau_d,R, tau_d,L) [N m] held over sample k (:mod:`wmr_gym.realism`); the noise kind
-    updates its last value ``last`` in place."""
+    updates its last value ``last`` in place, with the filter ``ar`` of
+    :func:`disturbance_filter`."""
     kind = rz[REALISM.disturbance_kind]
     d_r, d_l = rz[REALISM.disturbance_r], rz[REALISM.disturbance_l]
     if kind == CONSTANT:
@@ -321,12 +329,12 @@ def disturbance_torques(rz, seed, k, dt, last):
     if kind == STEP:
         return (d_r, d_l) if k * dt >= rz[REALISM.step_time] else (0.0, 0.0)
     if kind == NOISE:
-        n_r, n_l = normal_pair(sample_key(seed, k), STREAM.tau_d_r // 2)
+        key = sample_key(seed, k)
+        n_r, n_l = standard_normal(key, STREAM.tau_d_r), standard_normal(key, STREAM.tau_d_l)
         if k == 0:  # the stationary law
             last[0], last[1] = d_r * n_r, d_l * n_l
         else:
-            alpha = math.exp(-2.0 * math.pi * rz[REALISM.cutoff] * dt)
-            gain = math.sqrt(1.0 - alpha * alpha)
+            alpha, gain = ar
             last[0] = alpha * last[0] + d_r * gain * n_r
             last[1] = alpha * last[1] + d_l * gain * n_l
         return last[0], last[1]
@@ -335,9 +343,17 @@ def disturbance_torques(rz, seed, k, dt, last):
 
 @jit
 def controller_output(member, s, t, memory, ext_tau, dt, first):
+    """:func:`controller_output_at` the reference frame of ``member`` at time t [s]."""
+    frame = reference_frame(member[3], member[4], t)
+    return controller_output_at(member, s, frame, memory, ext_tau, dt, first)
+
+
+@jit
+def controller_output_at(member, s, frame, memory, ext_tau, dt, first):
     """Controller output at one sample of the state tuple ``s`` = (x, y, cos theta, sin theta,
     v, omega) for ``member`` = (controller kind, gains, nominal coefficients, reference kind,
-    reference parameters); updates the PID memory row ``memory``.
+    reference parameters) against its reference ``frame`` at the sample's time
+    (:func:`~wmr_gym.references.reference_frame`); updates the PID memory row ``memory``.
 
     Returns (tau_R, tau_L, e1, e2, e3, z1, z2, v_c, omega_c), the torques before saturation
     (:func:`saturate`). For TORQUE the torques are the external ones and z is measured against
@@ -345,9 +361,9 @@ def controller_output(member, s, t, memory, ext_tau, dt, first):
     the caller reports as divergence. ``dt`` is the control period [s] of the PID's integral and
     difference; ``first`` marks the first sample after a reset (no previous error yet).
     """
-    ctrl, g, nominal, ref_kind, ref = member
+    ctrl, g, nominal = member[0], member[1], member[2]
     x, y, cos_th, sin_th, v, omega = s
-    e1, e2, c3, s3, e3, v_r, w_r, v_r_dot, w_r_dot = _errors(ref_kind, ref, t, s)
+    e1, e2, c3, s3, e3, v_r, w_r, v_r_dot, w_r_dot = _errors(frame, s)
     if ctrl == TORQUE:
         return ext_tau[0], ext_tau[1], e1, e2, e3, v_r - v, w_r - omega, v_r, w_r
     v_c, w_c, v_c_dot, w_c_dot = kinematic_command(
@@ -609,6 +625,8 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
         )
         friction = (rz[REALISM.viscous], rz[REALISM.coulomb], rz[REALISM.smoothing])
     dt = horizon.dt
+    if imp is not None:
+        ar = disturbance_filter(rz, dt)
     n_steps = horizon.n_steps
     x, y, th, v, w = load_state(state)
     record = traj.shape[0] > 0
@@ -622,19 +640,20 @@ def advance_member(m, i, ms, j, horizon, traj, imp):
             if noisy_sensors:  # the controller sees measurements (docs/library.md)
                 xm, ym, thm, vm, wm = measure((x, y, th, v, w), rz, seed, k)
                 seen = (xm, ym, math.cos(thm), math.sin(thm), vm, wm)
-        tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = controller_output(
-            member, seen, t, memory, ext_tau, dt, k == 0
+        frame = reference_frame(member[3], member[4], t)  # once: the controller's and the metrics'
+        tau_r, tau_l, e1, e2, e3, z1, z2, v_c, w_c = controller_output_at(
+            member, seen, frame, memory, ext_tau, dt, k == 0
         )
         if imp is not None:
             if noisy_sensors:  # the metrics measure the true errors
-                e1, e2, _, _, e3, _, _, _, _ = _errors(member[3], member[4], t, true)
+                e1, e2, _, _, e3, _, _, _, _ = _errors(frame, true)
                 z1, z2 = v_c - v, w_c - w
         tau_r, tau_l = saturate(tau_r, tau_l, limit)
         if imp is not None:
             if realistic:
                 tau_r, tau_l = _actuate((tau_r, tau_l), (v, w), rz, plant, ms.delayed[j], k)
                 if loaded:
-                    d_r, d_l = disturbance_torques(rz, seed, k, dt, ms.disturbance[j])
+                    d_r, d_l = disturbance_torques(rz, seed, k, dt, ms.disturbance[j], ar)
                     load = (True, d_r, d_l, friction[0], friction[1], friction[2])
         if not (abs(tau_r) < math.inf and abs(tau_l) < math.inf) or not (
             tau_r * tau_r + tau_l * tau_l < math.inf  # the energy integral stays finite

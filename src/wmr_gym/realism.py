@@ -76,9 +76,8 @@ REALISM = index_table(
         "noise_omega",  # [rad/s]
     ),
 )
-# Counter-based noise streams of a member (one per measured quantity, one per wheel).
-# Stream s is component s % 2 of the Box-Muller pair s // 2, so a sample's five measurements and
-# two disturbance draws cost four pairs (the last pair's second component is unused).
+# Counter-based noise streams of a member (one per measured quantity, one per wheel): the draw of
+# stream s at sample k is realism_kernel.standard_normal(sample_key(seed, k), s).
 STREAM = index_table("NoiseStream", ("x", "y", "theta", "v", "tau_d_r", "tau_d_l", "omega"))
 MISMATCH_FIELDS = ("mass", "inertia", "wheel_radius", "track_width", "com_offset")
 
