@@ -148,3 +148,35 @@ def test_each_listed_optimizer_is_made():
         optimizer = make_optimizer(name, np.zeros(3), 10, 0)
         assert optimizer.name == name
         assert optimizer.ask().shape[1] == 3
+
+
+def test_perf_table_rows_are_the_parsers_and_bad_options_are_refused(tmp_path, capsys):
+    from tune.commands import main
+    from tune.studies.perf import table
+
+    assert table.ROW_NAMES == defaults.PERF_ROWS
+    assert set(defaults.PERF_SLOW_ROWS) <= set(defaults.PERF_ROWS)
+    for argv, fragment in (
+        (["perf", "--rows", "help"], "--rows goes with --table"),
+        (["perf", "--table", "--rows", "help,moon"], "unknown moon"),
+        (["perf", "--table", "--against", str(tmp_path)], "is not a source tree"),
+        (["perf", "--table", "--executors"], "exclude each other"),
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert fragment in err and err.count("\n") == 1, err
+
+
+def test_perf_table_measures_a_row_against_another_tree():
+    """The start-up row of this code and of the same tree given as the other one: both run, and
+    their ratio is a finite positive number (its value is a timing, not a test)."""
+    from pathlib import Path
+
+    from tune.studies.perf.table import measure_table
+
+    root = Path(__file__).resolve().parents[1]
+    result = measure_table(["help"], root, 1)
+    (row,) = result["rows"]
+    assert row["name"] == "help" and row["value"] > 0 and row["against"] > 0
+    assert 0 < row["ratio"] < float("inf")
+    assert len(result["load_average_before"]) == 3

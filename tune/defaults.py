@@ -16,6 +16,17 @@ MAX_CELLS = 1000  # searches in one sweep
 MAX_SEEDS = 100  # bench-optimizers: runs per optimiser and controller
 MAX_REPEATS = 1000  # perf: timed repeats of each measurement
 COMPARE_VARIANTS = 32  # held-out variants an RL comparison scores on, by default
+# perf --table's rows (tune.studies.perf.table.ROWS), and those that run only when named
+PERF_ROWS = (
+    "help",
+    "bad_input",
+    "main_job",
+    "main_job_cold",
+    "realistic_step",
+    "vector_env",
+    "robust_search",
+)
+PERF_SLOW_ROWS = ("robust_search",)
 
 
 @dataclass(frozen=True)
