@@ -16,8 +16,12 @@ across, so the slower kernels cost nothing measurable there (``python -m tune pe
 ``tune`` gets the CPU's choice too: set ``OPENBLAS_CORETYPE=Prescott`` in the environment for
 the committed numbers.
 
-Other architectures (arm64, Apple's Accelerate) have their own kernels; their figures agree to
-the tolerance the README states.
+Not pinned: numpy's own SIMD loops. Its float64 ``exp``, through which a search maps its
+coordinates to gains, has AVX-512 loops that round differently from the AVX2 ones of this
+project's machines (a benchmark search rerun on such a CPU ended elsewhere, results/README.md),
+and ``NPY_DISABLE_CPU_FEATURES`` refuses to start numpy with names it does not know, which vary
+between numpy versions. Those CPUs, and other architectures (arm64, Apple's Accelerate), agree
+to the tolerance results/README.md states.
 """
 
 from __future__ import annotations
