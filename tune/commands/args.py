@@ -10,7 +10,7 @@ from typing import TypeVar
 
 from wmr_gym.validation import SEED_MAX, integer, positive
 
-from ..errors import SettingError
+from ..errors import InputError, SettingError
 
 T = TypeVar("T")
 
@@ -91,3 +91,16 @@ def option_of(error: SettingError) -> str:
     """A SearchConfig's error with the setting named by its option (``popsize``: ``--popsize``)."""
     option = SETTING_OPTIONS.get(error.setting, "--" + error.setting.replace("_", "-"))
     return error.named(option)
+
+
+def names_option(option: str, text: str, allowed: tuple[str, ...] | list[str]) -> list[str]:
+    """The comma-separated names of ``option`` in ``text``, once each in the order given;
+    InputError naming the unknown ones (or none given) and listing ``allowed``."""
+    names = list(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    unknown = [n for n in names if n not in allowed]
+    if unknown or not names:
+        raise InputError(
+            f"{option}: unknown {', '.join(unknown) or '(none given)'}; "
+            f"allowed: {', '.join(allowed)}"
+        )
+    return names

@@ -17,7 +17,7 @@ from ..defaults import MAX_SEEDS, OPTIMIZERS, PAPER_SCENARIOS
 from ..errors import InputError, SettingError
 from ..files.probe import probe_file
 from ..files.writers import write_text
-from .args import add_executor_option, add_torque_limit_option, int_in, option_of
+from .args import add_executor_option, add_torque_limit_option, int_in, names_option, option_of
 
 if TYPE_CHECKING:
     from ..search.sweep_spec import Cell
@@ -74,13 +74,7 @@ def run(args: argparse.Namespace) -> int:
     from ..studies.optimizers import compare, markdown
 
     controllers = list(dict.fromkeys(args.controller or CONTROLLER_NAMES))
-    optimizers = list(dict.fromkeys(n.strip() for n in args.optimizers.split(",") if n.strip()))
-    unknown = [n for n in optimizers if n not in OPTIMIZERS]
-    if unknown or not optimizers:
-        raise InputError(
-            f"--optimizers: unknown {', '.join(unknown) or '(none given)'}; "
-            f"allowed: {', '.join(OPTIMIZERS)}"
-        )
+    optimizers = names_option("--optimizers", args.optimizers, OPTIMIZERS)
     scenarios = tuple(dict.fromkeys(args.scenario or PAPER_SCENARIOS))
     for controller in controllers:
         for optimizer in optimizers:  # each search's settings, checked before any work

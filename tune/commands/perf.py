@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..defaults import MAX_REPEATS, PERF_ROWS, PERF_SLOW_ROWS
 from ..errors import InputError
-from .args import int_in
+from .args import int_in, names_option
 
 
 def add_parser(sub) -> None:
@@ -62,13 +62,7 @@ def _table_options(args: argparse.Namespace) -> tuple[list[str], Path | None]:
         raise InputError("--table and --executors exclude each other; give one")
     names = [n for n in PERF_ROWS if n not in PERF_SLOW_ROWS]
     if args.rows is not None:
-        names = list(dict.fromkeys(n.strip() for n in args.rows.split(",") if n.strip()))
-        unknown = [n for n in names if n not in PERF_ROWS]
-        if unknown or not names:
-            raise InputError(
-                f"--rows: unknown {', '.join(unknown) or '(none given)'}; "
-                f"allowed: {', '.join(PERF_ROWS)}"
-            )
+        names = names_option("--rows", args.rows, PERF_ROWS)
     against = None
     if args.against is not None:
         against = Path(args.against).resolve()
