@@ -157,3 +157,69 @@ def test_a_torque_policy_replayed_through_the_kernel_is_the_episode_it_was_score
         want = scores[plan.Column(scenario, 0.3)].metrics
         for name, value in traj.metrics.items():
             assert float(value) == pytest.approx(want[name], rel=1e-9, abs=1e-12), name
+
+
+def test_each_knee_seed_is_the_knee_of_that_seed_searched_alone():
+    """The knee rows run their seeds' NSGA-II searches in lockstep; each seed's knee is the one
+    of the same search run alone (its own front and knee_index), in seed order."""
+    from tune.search.loop import run_search
+    from tune.search.pareto import non_dominated
+    from tune.search.sweep_spec import expand
+    from tune.studies.optimizers import optimizer_sweep
+
+    sizes = plan.Sizes(seeds=2, budget=20, nsga2_budget=20, robust={}, held_out=1, sweep=1)
+    found = rows.knee_rows(sizes, executor=None, progress=False)
+    assert [r.key for r in found] == [f"{c}-nsga2-knee" for c in CONTROLLERS]
+    for row in found:
+        assert len(row.gains) == 2 and "median of 2 seeds" in row.label
+        for seed in range(2):
+            (cell,) = expand(optimizer_sweep([row.controller], ["nsga2"], [seed], 20))
+            archive = run_search(cell.config, None, progress=False).state.archive
+            front = non_dominated(archive["objectives"])
+            pick = front[knee_index(archive["objectives"][front])]
+            assert list(row.gains[seed].values()) == archive["gains"][pick].tolist()
+        assert row.gains[0] != row.gains[1]  # two seeds, two searches
+
+
+def test_the_schedule_row_scores_the_committed_schedule_as_rl_compare_does():
+    """The error schedule's row (no extra needed) is scored in the gains env at the paper's
+    limit: its paper-origin metrics are those `rl compare` committed for it."""
+    import json
+
+    row = rows.schedule_row()
+    assert row is not None and row.kind == "policy" and row.controller == "backstepping"
+    scores = scoring.score_policy_row(row, held_out=1)
+    committed = json.loads((ROOT / "results" / "rl" / "metrics.json").read_text())
+    want = committed["rows"]["error schedule"]["scenarios"]["paper-origin"]
+    got = scores[plan.Column("paper-origin", 0.3)].metrics
+    for name in ("itae_position", "final_position_error", "energy"):
+        assert got[name] == pytest.approx(want[name], rel=1e-9), name
+
+
+def test_the_mismatch_figure_is_drawn_on_the_robust_searches_robot_and_limit(tmp_path):
+    """The benchmark's report stage: robust rows carry their search's config, from which the
+    mismatch sweep takes its robot and limit (this call broke once when the sweep's signature
+    changed and only the slow quick-benchmark test ran it)."""
+    from tune.studies.benchmark import figures
+    from tune.studies.benchmark.run import figures_sweeps
+
+    def runner(cells):
+        return [
+            {"best_gains": wmr_gym.BacksteppingGains.paper().to_dict()
+             if c.params["controller"] == "backstepping" else wmr_gym.PIDGains.paper().to_dict(),
+             "history": [], "seconds": 0.0}
+            for c in cells
+        ]  # fmt: skip
+
+    sizes = plan.Sizes(
+        seeds=1, budget=10, nsga2_budget=10, robust={"variants": 2, "budget": 10}, held_out=1,
+        sweep=2,
+    )  # fmt: skip
+    robust, nominal = rows.robust_rows(sizes, runner)
+    sweeps = {
+        c: figures_sweeps(c, nominal[c], next(r for r in robust if r.controller == c), sizes)
+        for c in CONTROLLERS
+    }
+    path = tmp_path / "mismatch.png"
+    figures.plot_mismatch(path, sweeps, robust[0].extra["config"].limit_text())
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

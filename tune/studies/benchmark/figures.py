@@ -164,5 +164,7 @@ def plot_convergence(path: str | os.PathLike, rows: Sequence[Row]) -> None:
     save_figure(fig, path)
 
 
-def plot_mismatch(path: Path, sweeps: dict) -> None:
-    plot_sweep(path, MISMATCH_SIZES, sweeps, "mismatch", "mismatch size s")
+def plot_mismatch(path: Path, sweeps: dict, limit: str) -> None:
+    """The mismatch sweep of :func:`~tune.studies.robustness.plot_sweep`; ``limit`` the torque
+    limit's text (``SearchConfig.limit_text``)."""
+    plot_sweep(path, MISMATCH_SIZES, sweeps, "mismatch", "mismatch size s", limit)

@@ -20,7 +20,7 @@ from wmr_gym.controllers import CONTROLLERS, gains_class
 
 from ...files import bound_cache
 from ...search.executors import Executor
-from ...search.loop import run_search
+from ...search.loop import run_searches
 from ...search.pareto import knee_index, non_dominated
 from ...search.settings import PAPER_TORQUE_LIMIT
 from ...search.sweep import run_sweep
@@ -148,30 +148,40 @@ def origin_rows(sizes: plan.Sizes, run: SearchRunner) -> list[Row]:
 
 
 def knee_rows(sizes: plan.Sizes, executor: Executor, progress: bool) -> list[Row]:
-    """Per controller, one NSGA-II search (seed 0): the knee of its (tracking, energy) front.
-    These run here, not as sweep cells: the knee needs the search's whole archive."""
-    cells = expand(optimizer_sweep(CONTROLLERS, ["nsga2"], [0], sizes.nsga2_budget))
+    """Per controller, ``sizes.seeds`` NSGA-II searches, all run in lockstep: the knee of each
+    seed's (tracking, energy) front, shown as the median over the seeds like the other search
+    rows. These run here, not as sweep cells: a knee needs its search's whole archive. The
+    Pareto figure shows seed 0's archive."""
+    cells = expand(optimizer_sweep(CONTROLLERS, ["nsga2"], range(sizes.seeds), sizes.nsga2_budget))
+    results = run_searches(
+        [cell.config for cell in cells], [None] * len(cells), progress=progress, executor=executor
+    )
+    if any(result.status != "complete" for result in results):
+        raise KeyboardInterrupt
+    grouped: dict[str, list] = {}
+    for cell, result in zip(cells, results, strict=True):
+        grouped.setdefault(cell.params["controller"], []).append((cell.params["seed"], result))
     rows = []
-    for cell in cells:
-        controller = cell.params["controller"]
-        result = run_search(cell.config, None, progress=progress, executor=executor)
-        if result.status != "complete":
-            raise KeyboardInterrupt
-        archive = result.state.archive
-        front = non_dominated(archive["objectives"])
-        pick = front[knee_index(archive["objectives"][front])]
+    for controller, mine in grouped.items():
         names = gains_class(controller).names()
+        knees = []
+        for _, result in sorted(mine, key=lambda pair: pair[0]):
+            archive = result.state.archive
+            front = non_dominated(archive["objectives"])
+            pick = front[knee_index(archive["objectives"][front])]
+            knees.append(dict(zip(names, map(float, archive["gains"][pick]), strict=True)))
+        first = min(mine, key=lambda pair: pair[0])[1]
         rows.append(
             Row(
                 f"{controller}-nsga2-knee",
-                f"{controller}, NSGA-II knee point (seed 0)",
+                f"{controller}, NSGA-II knee point (median of {len(knees)} seeds)",
                 controller,
                 "gains",
-                (dict(zip(names, map(float, archive["gains"][pick]), strict=True)),),
+                tuple(knees),
                 budget=sizes.nsga2_budget,
-                wall_s=float(result.timing["search_s"]),
+                wall_s=float(np.median([r.timing["search_s"] for _, r in mine])),
                 optimizer="nsga2",
-                extra={"archive": archive},
+                extra={"archive": first.state.archive},
             )
         )
     return rows
@@ -205,6 +215,7 @@ def robust_rows(sizes: plan.Sizes, run: SearchRunner) -> tuple[list[Row], dict]:
             budget=cell.params["budget"],
             wall_s=_median_wall([record]),
             optimizer="cmaes",
+            extra={"config": cell.config},  # the robot and limit of the mismatch figure
         )
         for cell, record in zip(robust, records[:n], strict=True)
     ]
@@ -246,38 +257,82 @@ def bound_row() -> tuple[Row | None, list[str]]:
     return row, missing
 
 
-RL_MODELS = {  # mode: the committed model (results/rl/README.md says how each was trained)
-    "torque": Path("results") / "rl" / "torque" / "model.zip",
-    "gains": Path("results") / "rl" / "gains" / "model.zip",
+RL_MODELS = {  # key: (mode, the committed model); results/rl/README.md says how each was trained
+    "rl-torque": ("torque", Path("results") / "rl" / "torque" / "model.zip"),
+    "rl-gains": ("gains", Path("results") / "rl" / "gains" / "model.zip"),
+    "rl-gains-warm": ("gains", Path("results") / "rl" / "gains-warm" / "model.zip"),
 }
+# The CMA-ES gain schedule of the position error that the warm-started policy was cloned from
+# (``python -m tune rl schedule``): a row of its own, so the table shows what PPO added to it.
+SCHEDULE = Path("results") / "rl" / "schedule" / "schedule.json"
 
 
 def policy_rows() -> tuple[list[Row], list[str]]:
-    """The committed RL policies (torque mode and gains scheduling), loaded with what they were
-    trained with, and a note for each that cannot be (no ``rl`` extra, no model)."""
+    """The committed RL policies (torque mode, gains scheduling, gains scheduling warm-started
+    from the error schedule), loaded with what they were trained with, and the error schedule
+    (no extra needed), with a note for each that cannot be loaded (no ``rl`` extra, no file)."""
     import importlib.util
 
-    if importlib.util.find_spec("stable_baselines3") is None:
-        return [], ['The RL rows need the `rl` extra: `pip install torch==2.13.0 "wmr-gym[rl]"`.']
-    from ...rl.policy import policy_from_files
-
     out, notes = [], []
-    for mode, path in RL_MODELS.items():
-        if not path.is_file():
-            notes.append(f"No committed {mode}-mode policy at {path}: its row is missing.")
-            continue
-        policy, doc = policy_from_files(path)
-        algo = str(doc["algo"]).upper()
-        what = "wheel torques" if mode == "torque" else f"{doc['controller']} gains scheduled"
-        out.append(
-            Row(
-                f"rl-{mode}",
-                f"RL policy: {what} ({algo}, {doc['timesteps']:,} steps, seed {doc['seed']})",
-                doc["controller"],
-                "policy",
-                budget=int(doc["timesteps"]),
-                wall_s=float(doc["wall_time_s"]) if doc.get("wall_time_s") is not None else None,
-                source={"policy": policy, "doc": doc, "mode": mode},
+    if importlib.util.find_spec("stable_baselines3") is None:
+        notes.append('The RL rows need the `rl` extra: `pip install torch==2.13.0 "wmr-gym[rl]"`.')
+    else:
+        from ...rl.policy import policy_from_files
+
+        for key, (mode, path) in RL_MODELS.items():
+            if not path.is_file():
+                notes.append(f"No committed {mode}-mode policy at {path}: its row is missing.")
+                continue
+            policy, doc = policy_from_files(path)
+            algo = str(doc["algo"]).upper()
+            what = "wheel torques" if mode == "torque" else f"{doc['controller']} gains scheduled"
+            if doc.get("warm_start"):
+                what += ", warm-started from the error schedule"
+            out.append(
+                Row(
+                    key,
+                    f"RL policy: {what} ({algo}, {doc['timesteps']:,} steps, seed {doc['seed']})",
+                    doc["controller"],
+                    "policy",
+                    budget=int(doc["timesteps"]),
+                    wall_s=float(doc["wall_time_s"])
+                    if doc.get("wall_time_s") is not None
+                    else None,
+                    source={"policy": policy, "doc": doc, "mode": mode},
+                )
             )
-        )
+    schedule = schedule_row()
+    if schedule is None:
+        notes.append(f"No committed error schedule at {SCHEDULE}: its row is missing.")
+    else:
+        out.append(schedule)
     return out, notes
+
+
+def schedule_row() -> Row | None:
+    """The committed error schedule as a policy row, scored like ``rl compare`` scores it: in the
+    gains env at the paper's torque limit; None if there is no schedule file."""
+    import json
+
+    from ...rl import config as rl_config
+    from ...rl.schedule import load_schedule
+
+    if not SCHEDULE.is_file():
+        return None
+    schedule = load_schedule(str(SCHEDULE))
+    search = json.loads(SCHEDULE.read_text()).get("search", {})
+    seconds = search.get("wall_time_s")
+    return Row(
+        "error-schedule",
+        f"error schedule: {schedule.controller} gains on the position error (CMA-ES, "
+        f"{search.get('evaluations', 0):,} evaluations, seed {search.get('seed', 0)})",
+        schedule.controller,
+        "policy",
+        budget=search.get("evaluations"),
+        wall_s=float(seconds) if seconds is not None else None,
+        source={
+            "policy": schedule,
+            "doc": {"eval_kwargs": {"torque_limit": rl_config.PAPER_TORQUE_LIMIT}},
+            "mode": "gains",
+        },
+    )

@@ -167,7 +167,7 @@ def _report(
     bound_time = None if origin is None else origin.metrics["settling_time_tracking"]
     figures.plot_pareto(fig_dir / "pareto.png", candidates, designs, bound_time)
     figures.plot_convergence(fig_dir / "convergence.png", table_rows)
-    figures.plot_mismatch(fig_dir / "mismatch.png", sweeps)
+    figures.plot_mismatch(fig_dir / "mismatch.png", sweeps, robust[0].extra["config"].limit_text())
     tables.write_benchmark_csv(out / "benchmark.csv", table_rows, scores)
     text = tables.markdown(
         table_rows,
@@ -190,4 +190,4 @@ def figures_sweeps(controller: str, nominal: dict, robust: rows.Row, sizes: plan
         "nominal": nominal,
         "paper": gains_class(controller).paper().to_dict(),
     }
-    return mismatch_and_noise_sweeps(controller, gains, sizes.sweep)
+    return mismatch_and_noise_sweeps(controller, gains, sizes.sweep, robust.extra["config"])
