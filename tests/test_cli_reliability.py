@@ -21,7 +21,7 @@ import wmr_gym
 from tune import interrupts
 from tune.commands import main
 from tune.search import loop, sweep
-from tune.search.checkpoint import load_checkpoint
+from tune.search.checkpoint import CHECKPOINT, EARLIER_CHECKPOINTS, load_checkpoint
 from tune.search.settings import SearchConfig
 from tune.studies import main_job
 
@@ -314,7 +314,7 @@ def test_two_concurrent_runs_into_one_folder_the_second_exits_2(tmp_path):
                              env=env)  # fmt: skip
     try:
         deadline = time.monotonic() + 60
-        while not (out / "checkpoint.npz").exists():
+        while not (out / CHECKPOINT).exists():
             assert first.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
         second = subprocess.run([*args, "--resume"], capture_output=True, text=True, env=env)
@@ -333,11 +333,11 @@ def test_a_fresh_run_into_a_folder_with_a_checkpoint_needs_resume_or_overwrite(t
     out = tmp_path / "run"
     assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 0
     capsys.readouterr()
-    before = (out / "checkpoint.npz").read_bytes()
+    before = (out / CHECKPOINT).read_bytes()
     assert main([*TUNE, "--budget", "40", "--out", str(out)]) == 2
     one_line_error(capsys, "holds the checkpoint of an earlier search; continue it with --resume "
                    "or discard it with --overwrite")  # fmt: skip
-    assert (out / "checkpoint.npz").read_bytes() == before
+    assert (out / CHECKPOINT).read_bytes() == before
     assert main([*TUNE, "--budget", "40", "--out", str(out), "--resume", "--overwrite"]) == 2
     one_line_error(capsys, "--resume and --overwrite exclude each other")
     assert main([*TUNE, "--budget", "40", "--out", str(out), "--overwrite"]) == 0
@@ -371,7 +371,7 @@ def outputs_complete_or_absent(out: Path, config_args: list[str]) -> list[str]:
         elif name.endswith(".png"):
             data = path.read_bytes()
             assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
-    if "checkpoint.npz" in present:
+    if CHECKPOINT in present:
         from tune.commands import build_parser
         from tune.commands import tune as tune_command
 
@@ -411,7 +411,7 @@ def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent
         if moment == "imports":
             time.sleep(0.3)
         elif moment == "search":
-            wait_for(lambda: (out / "checkpoint.npz").exists(), proc)
+            wait_for(lambda: (out / CHECKPOINT).exists(), proc)
         else:  # best_gains.json is the first output written, convergence.png comes later
             wait_for(lambda: (out / "best_gains.json").exists(), proc)
         for sig in signals:
@@ -428,7 +428,7 @@ def test_ctrl_c_at_any_moment_of_a_search_exits_130_with_outputs_whole_or_absent
     if moment == "imports":
         assert present == []
     elif moment == "search" and len(signals) == 1:
-        assert {"checkpoint.npz", "summary.json", "best_gains.json", "history.csv"} <= set(present)
+        assert {CHECKPOINT, "summary.json", "best_gains.json", "history.csv"} <= set(present)
         assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
     elif moment == "writing" and len(signals) == 1:  # the search had ended: outputs written whole
         assert json.loads((out / "summary.json").read_text())["status"] == "complete"
@@ -560,14 +560,16 @@ def test_sigint_while_the_main_job_writes_a_search_stops_the_main_job(
     assert not (tmp_path / "table.md").exists()
 
 
-def test_overwrite_also_discards_a_pickle_checkpoint_of_an_earlier_version(tmp_path, capsys):
+@pytest.mark.parametrize("name", sorted(EARLIER_CHECKPOINTS))
+def test_overwrite_also_discards_a_checkpoint_of_an_earlier_version(tmp_path, capsys, name):
+    """The pickle checkpoint.pkl (version 2) and the archive checkpoint.npz (version 3)."""
     out = tmp_path / "run"
     out.mkdir()
-    (out / "checkpoint.pkl").write_bytes(b"not loaded")
+    (out / name).write_bytes(b"not loaded")
     assert main([*TUNE, "--budget", "20", "--out", str(out)]) == 2
     one_line_error(capsys, "holds the checkpoint of an earlier search")
     assert main([*TUNE, "--budget", "20", "--out", str(out), "--overwrite"]) == 0
-    assert not (out / "checkpoint.pkl").exists() and (out / "checkpoint.npz").exists()
+    assert not (out / name).exists() and (out / CHECKPOINT).exists()
 
 
 def test_a_reader_that_closes_stdout_ends_the_command_quietly_with_the_sigpipe_status():

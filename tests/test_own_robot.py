@@ -12,6 +12,7 @@ import pytest
 import tune
 import wmr_gym
 from tune.commands import main
+from tune.search.checkpoint import CHECKPOINT
 from tune.search.sweep_spec import expand
 from wmr_gym import PathReference, RobotParams, Scenario
 from wmr_gym.scenario_records import scenario_from_dict, scenario_to_dict
@@ -213,7 +214,7 @@ def test_run_with_custom_scenarios_writes_its_outputs_and_resumes_bit_for_bit(tm
     settings = {"controller": "backstepping", "budget": 80, "torque_limit": 1.0}
     whole = tune.run(scenarios, out=tmp_path / "whole", **settings)
     assert whole.status == "complete"
-    for name in ("best_gains.json", "summary.json", "history.csv", "checkpoint.npz"):
+    for name in ("best_gains.json", "summary.json", "history.csv", CHECKPOINT):
         assert (tmp_path / "whole" / name).is_file()
     recorded = json.loads((tmp_path / "whole" / "summary.json").read_text())["settings"]
     assert [scenario_from_dict(s) for s in recorded["scenarios"]] == scenarios

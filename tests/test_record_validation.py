@@ -6,7 +6,6 @@ non-real gains, out-of-range env seeds and metrics that are not a mapping."""
 from __future__ import annotations
 
 import csv
-import io
 import json
 import math
 import re
@@ -22,7 +21,7 @@ from tune.commands.tune import config_from_args
 from tune.errors import InputError
 from tune.files.records import NotJSON, parse_json, read_json
 from tune.search import sweep
-from tune.search.checkpoint import CHECKPOINT, checkpoint_digest, load_checkpoint
+from tune.search.checkpoint import CHECKPOINT, load_checkpoint, read_records, records_bytes
 from tune.search.settings import SearchConfig
 from tune.search.sweep_spec import expand, load_spec
 from tune.studies.main_job import ratios
@@ -212,23 +211,25 @@ def good_checkpoint(tmp_path_factory) -> bytes:
     return (out / CHECKPOINT).read_bytes()
 
 
-def entries(data: bytes) -> dict:
-    with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-        return {k: npz[k] for k in npz.files}
+def best_record(data: bytes) -> int:
+    """The record of the best candidate's scores: the latest that holds them."""
+    records = read_records(data)
+    return max(k for k, r in enumerate(records) if "best_gains" in r)
 
 
-def resigned(data: bytes, meta_bytes: bytes | None = None, **arrays) -> bytes:
-    """The checkpoint with entries (and its meta bytes) replaced and the checksum made right."""
-    entry = entries(data)
-    entry.pop("sha256")
-    meta = entry.pop("meta").tobytes() if meta_bytes is None else meta_bytes
-    entry.update(arrays)
-    entry["meta"] = np.frombuffer(meta, np.uint8)
-    digest = checkpoint_digest(meta, {k: v for k, v in entry.items() if k != "meta"})
-    entry["sha256"] = np.frombuffer(digest.encode(), np.uint8)
-    buffer = io.BytesIO()
-    np.savez(buffer, **entry)
-    return buffer.getvalue()
+def entries(data: bytes, record: int = 1) -> dict:
+    """The arrays of the checkpoint's record ``record`` (1: the first generation's)."""
+    return read_records(data)[record]
+
+
+def resigned(data: bytes, meta_bytes: bytes | None = None, record: int = 1, **arrays) -> bytes:
+    """The checkpoint with entries (and the meta bytes) of record ``record`` replaced and the
+    checksums made right."""
+    records = read_records(data)
+    records[record].update(arrays)
+    if meta_bytes is not None:
+        records[record]["meta"] = np.frombuffer(meta_bytes, np.uint8)
+    return records_bytes(records)
 
 
 def refused(tmp_path, capsys, data: bytes, message: str) -> None:
@@ -249,8 +250,8 @@ def refused(tmp_path, capsys, data: bytes, message: str) -> None:
     assert [p.name for p in out.iterdir()] == [CHECKPOINT] and path.read_bytes() == data
 
 
-def meta_text(data: bytes) -> str:
-    return entries(data)["meta"].tobytes().decode()
+def meta_text(data: bytes, record: int = -1) -> str:
+    return entries(data, record)["meta"].tobytes().decode()
 
 
 @pytest.mark.parametrize(
@@ -267,13 +268,14 @@ def test_a_resigned_meta_with_values_json_cannot_hold_is_refused(
     meta = json.loads(meta_text(good_checkpoint))
     meta[field] = "@@"
     text = json.dumps(meta).replace('"@@"', literal)
-    refused(tmp_path, capsys, resigned(good_checkpoint, text.encode()), message)
+    refused(tmp_path, capsys, resigned(good_checkpoint, text.encode(), record=-1), message)
 
 
 def test_resigned_best_gains_outside_the_box_or_negative_are_refused(
     tmp_path, capsys, good_checkpoint
 ):
-    best = entries(good_checkpoint)["best_gains"]
+    k = best_record(good_checkpoint)
+    best = entries(good_checkpoint, k)["best_gains"]
     box = SearchConfig(controller="backstepping").box_record()
     name = next(iter(box))
     high = box[name][1]
@@ -282,7 +284,7 @@ def test_resigned_best_gains_outside_the_box_or_negative_are_refused(
     refused(
         tmp_path / "a",
         capsys,
-        resigned(good_checkpoint, best_gains=above),
+        resigned(good_checkpoint, record=k, best_gains=above),
         "outside the search box",
     )
     negative = best.copy()
@@ -290,19 +292,21 @@ def test_resigned_best_gains_outside_the_box_or_negative_are_refused(
     refused(
         tmp_path / "b",
         capsys,
-        resigned(good_checkpoint, best_gains=negative),
+        resigned(good_checkpoint, record=k, best_gains=negative),
         f"holds a bad best_gains: {name} = {-float(best[0, 0])!r} is outside the search box",
     )
     nudged = best * (1 + 1e-6)  # inside the box, but not what the best candidate gives
     refused(
         tmp_path / "c",
         capsys,
-        resigned(good_checkpoint, best_gains=nudged),
+        resigned(good_checkpoint, record=k, best_gains=nudged),
         "not the gains of the best candidate told",
     )
     nan = best.copy()
     nan[0, -1] = np.nan
-    refused(tmp_path / "d", capsys, resigned(good_checkpoint, best_gains=nan), "non-finite")
+    refused(
+        tmp_path / "d", capsys, resigned(good_checkpoint, record=k, best_gains=nan), "non-finite"
+    )
 
 
 def test_resigned_costs_below_zero_and_candidates_outside_the_cube_are_refused(
@@ -325,11 +329,12 @@ def test_resigned_costs_below_zero_and_candidates_outside_the_cube_are_refused(
         resigned(good_checkpoint, told_x=x),
         "holds a bad told_x: values must be in [-1, 1], found 1.5",
     )
-    scenario_cost = -arrays["best_scenario_cost"]
+    k = best_record(good_checkpoint)
+    scenario_cost = -entries(good_checkpoint, k)["best_scenario_cost"]
     refused(
         tmp_path / "c",
         capsys,
-        resigned(good_checkpoint, best_scenario_cost=scenario_cost),
+        resigned(good_checkpoint, record=k, best_scenario_cost=scenario_cost),
         "holds a bad best_scenario_cost",
     )
 

@@ -16,7 +16,7 @@ import pytest
 import wmr_gym
 from tune.commands import build_parser, main
 from tune.commands.tune import config_from_args
-from tune.search.checkpoint import load_checkpoint
+from tune.search.checkpoint import CHECKPOINT, load_checkpoint
 from tune.search.loop import run_search
 from tune.search.objective import Objective
 from tune.search.optimizers import CMAES, OPTIMIZERS, make_optimizer
@@ -244,7 +244,7 @@ def test_resume_ends_exactly_like_an_uninterrupted_run(tmp_path, name):
 
 @pytest.mark.parametrize("name", OPTIMIZERS)
 def test_resume_twice_from_the_data_only_checkpoint_ends_bit_identical(tmp_path, name):
-    """Interrupted at generation 2 and again at 5, resumed each time from checkpoint.npz (the
+    """Interrupted at generation 2 and again at 5, resumed each time from the checkpoint (the
     optimiser rebuilt by replaying its told log): the same history, best gains and front."""
     cfg = config(optimizer=name, budget=80)
     whole = run_search(cfg, tmp_path / "whole", progress=False)
@@ -277,7 +277,7 @@ def test_outputs_of_a_run(tmp_path):
     assert main(args) == 0
     names = {p.name for p in out.iterdir()}
     assert names == {"best_gains.json", "history.csv", "summary.json", "convergence.png",
-                     "pareto.csv", "pareto.png", "checkpoint.npz"}  # fmt: skip
+                     "pareto.csv", "pareto.png", CHECKPOINT}  # fmt: skip
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= {"settings", "best", "hand_tuned"}
     assert summary["settings"]["scenarios"] == list(SCENARIOS)
@@ -383,7 +383,7 @@ def test_sigint_writes_checkpoint_and_best_so_far_and_exits_130(tmp_path):
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 120
-        while not (out / "checkpoint.npz").exists():
+        while not (out / CHECKPOINT).exists():
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)

@@ -9,7 +9,7 @@ SIGTERM ends the run with exit status 130 after writing the checkpoint and the b
 outputs; ``--resume`` continues from the checkpoint in ``--out``, and a fresh run into a folder
 holding one needs ``--overwrite``.
 
-Outputs in ``--out``: see :mod:`tune.search.outputs`, plus ``checkpoint.npz``
+Outputs in ``--out``: see :mod:`tune.search.outputs`, plus ``checkpoint.bin``
 (:mod:`tune.search.checkpoint`).
 """
 
@@ -42,7 +42,7 @@ from .args import add_executor_option, int_in, option_of, seed_arg
 
 if TYPE_CHECKING:
     from ..search.settings import SearchConfig
-    from ..search.state import SearchResult
+    from ..search.state import SearchResult, SearchState
 
 # The options that go with --scenario-set, and their defaults there.
 SET_OPTIONS = {
@@ -268,7 +268,7 @@ def default_out(config: SearchConfig) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from ..files.gains import resolve_gains_arg
-    from ..search.checkpoint import CHECKPOINT, LEGACY_CHECKPOINT, load_checkpoint
+    from ..search.checkpoint import CHECKPOINT_NAMES, load_checkpoint
     from ..search.executors import check_executor_available, open_executor
     from ..search.held_out import robust_held_out
     from ..search.loop import run_search
@@ -294,17 +294,24 @@ def run(args: argparse.Namespace) -> int:
     with folder_lock(out):
         for folder in folders:
             if not (args.resume or args.overwrite) and any(
-                (folder / name).exists() for name in (CHECKPOINT, LEGACY_CHECKPOINT)
+                (folder / name).exists() for name in CHECKPOINT_NAMES
             ):
                 raise InputError(
                     f"--out {os.fspath(folder)!r} holds the checkpoint of an earlier search; "
                     "continue it with --resume or discard it with --overwrite"
                 )
-        if args.resume:
-            load_checkpoint(out, config)  # refused now, before anything is written
+        state = load_checkpoint(out, config) if args.resume else None  # refused before writing
+        if state is not None and state.checkpoint.dropped:
+            print(torn_checkpoint_warning(state), file=sys.stderr)
         with open_executor(args.executor) as executor:
             result = run_search(
-                config, out, resume=args.resume, progress=progress, executor=executor, lock=False
+                config,
+                out,
+                resume=args.resume,
+                progress=progress,
+                state=state,
+                executor=executor,
+                lock=False,
             )
             if config.scenario_set is not None and result.status == "complete":
                 scores = robust_held_out(
@@ -330,6 +337,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         print_result(result, out)
     return INTERRUPTED_STATUS if result.status == "interrupted" else 0
+
+
+def torn_checkpoint_warning(state: SearchState) -> str:
+    """The warning line of a checkpoint whose last record a crash cut short: the run resumes
+    from the generation before it, and its next write cuts the torn bytes off."""
+    writer = state.checkpoint
+    return (
+        f"warning: the checkpoint {os.fspath(writer.path)!r} ends in a record cut short "
+        f"({writer.dropped} bytes, left by a crash or a full disk as it was written); resuming "
+        f"from generation {state.generation}"
+    )
 
 
 def at_bounds_warning(edge: dict, config: SearchConfig) -> str:

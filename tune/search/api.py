@@ -10,7 +10,7 @@ from typing import Any
 from wmr_gym import Scenario
 
 from ..errors import InputError
-from .checkpoint import CHECKPOINT
+from .checkpoint import CHECKPOINT_NAMES
 from .executors import Executor
 from .loop import run_search
 from .settings import DEFAULT_BUDGET, PAPER_SCENARIOS, SearchConfig
@@ -41,10 +41,10 @@ def run(
         optimizer: ``"cmaes"``, ``"ga"``, ``"nsga2"`` or ``"random"``.
         budget: evaluations (candidates) allowed.
         out: the output folder (``best_gains.json``, ``summary.json``, ``history.csv``,
-            ``convergence.png``, ``checkpoint.npz``), or None to write nothing.
+            ``convergence.png``, ``checkpoint.bin``), or None to write nothing.
         resume: continue the search whose checkpoint is in ``out``; the settings must be the
             same, and the result is the one an uninterrupted search gives, bit for bit.
-        overwrite: start afresh in an ``out`` that holds a checkpoint.
+        overwrite: start afresh in an ``out`` that holds a checkpoint (of any version).
         progress: show a progress bar on stderr.
         executor: where the rollouts run (:mod:`tune.search.executors`; default this process).
         should_stop: called after every generation's checkpoint; True stops the search (status
@@ -75,7 +75,7 @@ def run(
     if out is not None:
         if resume and overwrite:
             raise InputError("resume and overwrite exclude each other")
-        if not (resume or overwrite) and (Path(out) / CHECKPOINT).exists():
+        if not (resume or overwrite) and any((Path(out) / n).exists() for n in CHECKPOINT_NAMES):
             raise InputError(
                 f"{os.fspath(out)!r} holds the checkpoint of an earlier search; continue it with "
                 "resume=True or discard it with overwrite=True"

@@ -22,7 +22,7 @@ from wmr_gym.controllers import gains_class
 
 from ..defaults import DEFAULT_HELD_OUT
 from ..files.writers import write_json
-from .checkpoint import CHECKPOINT
+from .checkpoint import CHECKPOINT_NAMES
 from .executors import Executor
 from .loop import run_search
 from .settings import SearchConfig
@@ -116,7 +116,9 @@ def robust_held_out(
         nominal = run_search(
             config.nominal(),
             folder,
-            resume=resume and (folder / CHECKPOINT).exists(),
+            # an earlier version's checkpoint too, so that --resume refuses it rather than
+            # silently starting the nominal search afresh
+            resume=resume and any((folder / n).exists() for n in CHECKPOINT_NAMES),
             progress=progress,
             executor=executor,
         )

@@ -14,7 +14,8 @@ SIGINT (and SIGTERM, which the command line maps onto it) finishes the current g
 the checkpoint and the best-so-far outputs (:mod:`tune.search.outputs`) and ends the search with status
 ``"interrupted"``; one that arrives after the last generation lets the outputs be written and
 then raises KeyboardInterrupt; a second one raises KeyboardInterrupt at once, leaving every file
-complete (they are written atomically) and the last generation's checkpoint; resuming continues from
+complete (written atomically; the checkpoint's record by one write call) and the last generation's
+checkpoint; resuming continues from
 the checkpoint to the same budget and ends with exactly the result of an uninterrupted run with
 the same seed (the history's wall-time column aside).
 """

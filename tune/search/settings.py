@@ -33,8 +33,8 @@ from .references import reference_costs
 NSGA2_OBJECTIVES = ("tracking_cost", "energy_cost")
 # Work caps, checked before any work. A generation's batched rollout needs about 1.5 kB per
 # candidate and scenario (15 MB per scenario at the popsize cap, plus the optimiser's own
-# O(popsize x gains^2) work); a checkpoint holds every candidate told, about 100 B each (10 MB at
-# the budget cap), and is rewritten after every generation.
+# O(popsize x gains^2) work); a checkpoint holds every candidate told, about 2 kB per generation
+# appended (up to a few hundred MB at the budget cap with popsize 1; tune.search.checkpoint).
 MAX_BUDGET = 100_000  # evaluations of one search
 MAX_POPSIZE = 10_000  # candidates per generation
 MAX_GENERATION_RUNS = 1_000_000  # candidates x scenarios of one generation: about 1.5 GB

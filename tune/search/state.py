@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,6 +12,9 @@ from wmr_gym.controllers import Gains
 from .objective import Evaluation, Objective
 from .optimizers import Optimizer, make_optimizer
 from .settings import SearchConfig
+
+if TYPE_CHECKING:
+    from .checkpoint import CheckpointWriter
 
 # The columns of a search's history: one row per generation (history.csv, the checkpoint).
 HISTORY_COLUMNS = (
@@ -38,6 +42,9 @@ class SearchState:
             generation.
         elapsed_s: search wall time so far [s], over every run of a resumed search.
         archive: nsga2 only: every candidate's x, gains, objectives and cost.
+        checkpoint: where the checkpoint file this state was last written to or loaded from
+            ends, so that the next generation is appended there (None: never written; the next
+            write writes the file whole).
     """
 
     optimizer: Optimizer
@@ -46,6 +53,7 @@ class SearchState:
     best: Evaluation | None = None
     elapsed_s: float = 0.0
     archive: dict | None = None
+    checkpoint: CheckpointWriter | None = field(default=None, repr=False, compare=False)
 
     @property
     def evaluations(self) -> int:
