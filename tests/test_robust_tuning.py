@@ -122,3 +122,27 @@ def test_the_robustness_report_quick_run_writes_its_tables_and_figures(tmp_path)
     assert (tmp_path / "figures" / "robustness_mismatch.png").stat().st_size > 1000
     doc = json.loads((tmp_path / "robustness.json").read_text())
     assert set(doc["pid"]["held_out"]) == {"nominal", "mismatch-20", "realistic"}
+
+
+def test_the_findings_say_which_gains_are_lower_as_the_numbers_do():
+    """Each controller's finding in the committed robustness.md names the p95 ITAE figures of
+    robustness.json and draws the conclusion they give (the text once said "the order flips"
+    whatever the figures were)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    text = (root / "robustness.md").read_text()
+    doc = json.loads((root / "robustness.json").read_text())
+    for controller in ("backstepping", "pid"):
+        (line,) = [x for x in text.splitlines() if x.startswith(f"- {controller}: on the ideal")]
+        held = doc[controller]["held_out"]
+        real_r = held["realistic"]["robust"]["p95"]["itae_position"]
+        real_n = held["realistic"]["nominal"]["p95"]["itae_position"]
+        ideal_r = held["nominal"]["robust"]["p95"]["itae_position"]
+        ideal_n = held["nominal"]["nominal"]["p95"]["itae_position"]
+        assert f"robust {real_r:.4g} against nominal {real_n:.4g}" in line
+        want = "lower" if real_r < real_n else "higher"
+        ratio = max(real_r, real_n) / min(real_r, real_n)
+        assert f"nominal {real_n:.4g} ({ratio:.2f}x {want})" in line
+        flips = real_r < real_n and ideal_n < ideal_r
+        assert ("the order flips" in line) == flips, line

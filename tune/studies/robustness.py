@@ -141,8 +141,28 @@ def _p95(results: dict, controller: str, set_name: str, label: str) -> float | N
     return results[controller]["held_out"][set_name][label]["p95"].get("itae_position")
 
 
-def _ratio(a: float | None, b: float | None) -> str:
-    return "-" if not (a and b) else f"{a / b:.2f}x"
+def _order(first: float | None, second: float | None) -> str:
+    """How the first of two p95 figures stands to the second: ``"2.99x lower"``, ``"1.2x
+    higher"`` or ``"equal"`` (``"-"`` if either is missing)."""
+    if not (first and second):
+        return "-"
+    if first == second:
+        return "equal"
+    low, high = sorted((first, second))
+    return f"{high / low:.2f}x {'lower' if first < second else 'higher'}"
+
+
+def _verdict(ideal_r, ideal_n, real_r, real_n) -> str:
+    """Whether the robust gains pay off where they were tuned for, read off the two p95s."""
+    if None in (ideal_r, ideal_n, real_r, real_n):
+        return "so the comparison is incomplete"
+    if real_r < real_n:
+        if ideal_n < ideal_r:
+            return "so the order flips: robust tuning pays off on the robot as it is built"
+        return "so the robust gains are lower on both"
+    if ideal_r < ideal_n:
+        return "so the robust gains are lower on the ideal tasks only"
+    return "so here the robust search did not pay off: the nominal gains are lower on both"
 
 
 def _findings(results: dict, sweeps: dict) -> list[str]:
@@ -158,11 +178,12 @@ def _findings(results: dict, sweeps: dict) -> list[str]:
         mis = sweeps[controller]["mismatch"][-1]  # the largest mismatch
         noise = sweeps[controller]["noise"][-1]  # the largest noise level
         lines.append(
-            f"- {controller}: on the ideal held-out tasks the nominally tuned gains' p95 ITAE "
-            f"({_fmt(ideal_n)}) is {_ratio(ideal_r, ideal_n)} below the robust gains' "
-            f"({_fmt(ideal_r)}); on the realistic held-out variants the order flips, robust "
-            f"{_fmt(real_r)} against nominal {_fmt(real_n)} ({_ratio(real_n, real_r)} lower). "
-            f"Divergences over all held-out sets: "
+            f"- {controller}: on the ideal held-out tasks the p95 ITAE is nominal "
+            f"{_fmt(ideal_n)} against robust {_fmt(ideal_r)} ({_order(ideal_n, ideal_r)}); on "
+            f"the realistic held-out variants it is robust {_fmt(real_r)} against nominal "
+            f"{_fmt(real_n)} ({_order(real_r, real_n)}), "
+            + _verdict(ideal_r, ideal_n, real_r, real_n)
+            + ". Divergences over all held-out sets: "
             + ", ".join(f"{label} {n}" for label, n in diverged.items())
             + ". "
             f"Alone, a {MISMATCH_SIZES[-1]:.0%} mismatch leaves the nominal gains' median ITAE at "
