@@ -26,13 +26,17 @@ to the tolerance results/README.md states.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import sys
+from collections.abc import Iterator
 
 CORETYPE = "Prescott"
 NATIVE_VARIABLE = "WMR_GYM_NATIVE_BLAS"
 X86_64 = ("x86_64", "amd64")
+_UNSET = object()
+_replaced: object = _UNSET  # OPENBLAS_CORETYPE's value before pin_blas set it (None: none)
 
 
 def pin_blas() -> str | None:
@@ -42,5 +46,37 @@ def pin_blas() -> str | None:
         return None
     if platform.machine().lower() not in X86_64:
         return None
+    global _replaced
+    if _replaced is _UNSET:
+        _replaced = os.environ.get("OPENBLAS_CORETYPE")
     os.environ["OPENBLAS_CORETYPE"] = CORETYPE
     return CORETYPE
+
+
+@contextlib.contextmanager
+def native_blas_children() -> Iterator[None]:
+    """Processes started in the block load OpenBLAS with the CPU's own kernels (the environment
+    as it was before :func:`pin_blas`, and ``WMR_GYM_NATIVE_BLAS=1`` so that their own ``import
+    tune`` keeps it); this process is not affected, its OpenBLAS being loaded already.
+
+    For the optimal-control bounds: CasADi's bundled OpenBLAS reads the same variable, and under
+    the Prescott kernels IPOPT's linear solver (MUMPS) stops in ``Error_In_Step_Computation``
+    on paper-origin's minimum-cost problem, which the CPU's kernels solve (the committed bounds
+    were solved so). IPOPT's result is not bit-reproducible between CPUs in any case; the bound
+    caches record what they were solved with (docs/bounds.md).
+    """
+    saved = {name: os.environ.get(name) for name in ("OPENBLAS_CORETYPE", NATIVE_VARIABLE)}
+    if _replaced is not _UNSET:
+        if _replaced is None:
+            os.environ.pop("OPENBLAS_CORETYPE", None)
+        else:
+            os.environ["OPENBLAS_CORETYPE"] = str(_replaced)
+    os.environ[NATIVE_VARIABLE] = "1"
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value

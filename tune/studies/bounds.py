@@ -27,6 +27,7 @@ from wmr_gym.atomic import write_atomic_bytes
 from wmr_gym.background import call as call_in_child
 from wmr_gym.scenario_records import scenario_record
 
+from ..blas import native_blas_children
 from ..errors import InputError
 from ..files.bound_cache import (
     KINDS,
@@ -71,7 +72,8 @@ def solve(scenario: str | Scenario, torque_limit: float, window: float | None = 
     """The three bounds of (scenario, limit), solved in a child process (so that Ctrl-C stops
     even a long IPOPT call at once); InputError if a solve fails."""
     try:
-        results = call_in_child(compute, scenario, torque_limit, window)
+        with native_blas_children():
+            results = call_in_child(compute, scenario, torque_limit, window)
     except (RuntimeError, ValueError) as exc:
         raise InputError(f"bound on {scenario_name(scenario)}: {exc}") from None
     archive = torques_archive(results)
