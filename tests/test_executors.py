@@ -201,3 +201,13 @@ def test_a_dask_batch_abandoned_after_its_executor_closed_finishes_quietly(dask_
     assert next(batch)[1] in (1, 2, 3)
     executor.close()
     batch.close()  # runs the generator's cleanup on the closed client
+
+
+def test_an_unreachable_address_is_refused_even_where_ray_runs_already(ray_executor):
+    """With Ray running in this process (here the session's instance), an executor asked for a
+    cluster at an address must still find one there; it once took the running instance and
+    ran the search, so `--executor ray=127.0.0.1:1` passed after another test had started Ray."""
+    from tune.errors import InputError
+
+    with pytest.raises(InputError, match=r"--executor ray=127\.0\.0\.1:1: cannot connect"):
+        executors.RayExecutor("127.0.0.1:1")

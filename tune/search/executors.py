@@ -277,7 +277,8 @@ class DaskExecutor(_Distributed):
 class RayExecutor(_Distributed):
     """Ray tasks: on a Ray instance this executor starts (``address`` None: ``num_cpus`` CPUs,
     default one per core), on the cluster at ``address`` (``auto``, ``ray://host:10001``), or on
-    the instance already running in this process (which it then leaves running).
+    the instance already running in this process (which it then leaves running; an ``address``
+    given must still answer).
 
     Args:
         address: a cluster address or None for a local instance.
@@ -297,6 +298,10 @@ class RayExecutor(_Distributed):
         self._ray = ray
         self.chunks = chunks
         self._remote: dict = {}
+        if address is not None:
+            # Even where this process runs Ray already (a library caller's, a test's), the
+            # cluster asked for must answer: else an unreachable address would pass unnoticed.
+            probe_cluster("ray", address)
         self._owns = not ray.is_initialized()
         if self._owns:
             options: dict = {
@@ -311,7 +316,6 @@ class RayExecutor(_Distributed):
                 with sigint_ignored(), _signals_kept():
                     ray.init(address="local", **options)
             else:  # nothing is started here, so Ctrl-C stays with us while we connect
-                probe_cluster("ray", address)
                 try:
                     with _signals_kept():
                         ray.init(address=address, **options)
