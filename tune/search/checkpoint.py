@@ -62,7 +62,7 @@ from ..errors import InputError
 from ..files.records import NotJSON, parse_json
 from .objective import Evaluation, Objective
 from .settings import SearchConfig
-from .state import HISTORY_COLUMNS, SearchState, new_state
+from .state import HISTORY_COLUMNS, Archive, SearchState, new_state
 
 CHECKPOINT = "checkpoint.bin"
 # Checkpoints of earlier versions, by name, with what they are: never read (a pickle can run
@@ -706,7 +706,7 @@ def _rebuild(config: SearchConfig, meta: dict, arrays: dict[str, np.ndarray]) ->
         if float(state.best.cost[0]) != opt.result.best_cost:
             raise ValueError("the best evaluation saved is not the best candidate replayed")
     if state.archive is not None:
-        state.archive = _archive(
-            config, objective, arrays, list(state.archive), opt.result.evaluations
+        state.archive = Archive(
+            _archive(config, objective, arrays, list(state.archive), opt.result.evaluations)
         )
     return state

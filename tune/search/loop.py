@@ -60,11 +60,7 @@ def record(state: SearchState, x: np.ndarray, ev: Evaluation) -> None:
     if opt.result.best_cost < best_before:  # the new best is this generation's best, row i
         state.best = ev.row(i)
     if state.archive is not None:
-        a = state.archive
-        a["x"] = np.vstack([a["x"], x])
-        a["gains"] = np.vstack([a["gains"], ev.gains])
-        a["objectives"] = np.vstack([a["objectives"], ev.objectives])
-        a["cost"] = np.concatenate([a["cost"], ev.cost])
+        state.archive.append(x=x, gains=ev.gains, objectives=ev.objectives, cost=ev.cost)
     state.history.append(
         {
             "generation": state.generation,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -27,6 +28,44 @@ HISTORY_COLUMNS = (
 )
 
 
+class Archive(Mapping):
+    """nsga2's record of every candidate, by column: ``x`` (n, free gains), ``gains`` (n, gains),
+    ``objectives`` (n, 2) and ``cost`` (n,). Each column reads as the array of its n rows (a
+    view); :meth:`append` adds a generation's rows into buffers whose capacity doubles, so that
+    a generation costs the same at generation 5,000 as at the first (a stack of the whole
+    archive per generation grew with the run)."""
+
+    COLUMNS = ("x", "gains", "objectives", "cost")
+
+    def __init__(self, columns: Mapping[str, np.ndarray]) -> None:
+        if set(columns) != set(self.COLUMNS):
+            raise ValueError(f"an archive has the columns {', '.join(self.COLUMNS)}")
+        self._buffers = {k: np.array(columns[k], dtype=float) for k in self.COLUMNS}
+        self._rows = len(self._buffers["cost"])
+
+    def append(self, **rows: np.ndarray) -> None:
+        """Add rows, one array per column with the same number of rows each."""
+        n = len(rows["cost"])
+        end = self._rows + n
+        for k in self.COLUMNS:
+            buffer = self._buffers[k]
+            if end > len(buffer):  # amortised O(1) a row
+                grown = np.empty((max(end, 2 * len(buffer)), *buffer.shape[1:]))
+                grown[: self._rows] = buffer[: self._rows]
+                self._buffers[k] = buffer = grown
+            buffer[self._rows : end] = rows[k]
+        self._rows = end
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self._buffers[key][: self._rows]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.COLUMNS)
+
+    def __len__(self) -> int:
+        return len(self.COLUMNS)
+
+
 @dataclass
 class SearchState:
     """What a checkpoint holds.
@@ -41,7 +80,7 @@ class SearchState:
         best: the best candidate's :class:`Evaluation` (a batch of one), None before the first
             generation.
         elapsed_s: search wall time so far [s], over every run of a resumed search.
-        archive: nsga2 only: every candidate's x, gains, objectives and cost.
+        archive: nsga2 only: every candidate's x, gains, objectives and cost (:class:`Archive`).
         checkpoint: where the checkpoint file this state was last written to or loaded from
             ends, so that the next generation is appended there (None: never written; the next
             write writes the file whole).
@@ -52,7 +91,7 @@ class SearchState:
     history: list = field(default_factory=list)
     best: Evaluation | None = None
     elapsed_s: float = 0.0
-    archive: dict | None = None
+    archive: Archive | None = None
     checkpoint: CheckpointWriter | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -77,12 +116,14 @@ def new_state(config: SearchConfig, objective: Objective) -> SearchState:
     state = SearchState(optimizer=opt)
     if config.optimizer == "nsga2":
         k, n = objective.n_free, len(objective.cls.names())
-        state.archive = {
-            "x": np.empty((0, k)),
-            "gains": np.empty((0, n)),
-            "objectives": np.empty((0, 2)),
-            "cost": np.empty(0),
-        }
+        state.archive = Archive(
+            {
+                "x": np.empty((0, k)),
+                "gains": np.empty((0, n)),
+                "objectives": np.empty((0, 2)),
+                "cost": np.empty(0),
+            }
+        )
     return state
 
 
