@@ -231,6 +231,12 @@ MAX_SCHEDULE_BYTES = 10_000_000  # a schedule file is a few kB, its history incl
 
 def load_schedule(path: str) -> ErrorSchedule:
     """The schedule of a ``schedule.json``; InputError naming the file and what is wrong."""
+    return read_schedule_file(path)[0]
+
+
+def read_schedule_file(path: str) -> tuple[ErrorSchedule, dict]:
+    """The schedule of a ``schedule.json`` and the whole document (its search record too),
+    read once; InputError naming the file and what is wrong."""
     doc = read_json(path, "schedule file", MAX_SCHEDULE_BYTES)  # strict: no NaN, no 1e309
     if not isinstance(doc, dict) or doc.get("format") != SCHEDULE_FORMAT:
         raise InputError(f"{path!r} is not a schedule file of format {SCHEDULE_FORMAT}")
@@ -243,4 +249,4 @@ def load_schedule(path: str) -> ErrorSchedule:
             f"schedule file {path!r}: controller {schedule.controller!r}, expected "
             f"{config.GAINS_CONTROLLER!r}"
         )
-    return schedule
+    return schedule, doc

@@ -81,7 +81,7 @@ class LocalExecutor:
         runs = sum(np.atleast_2d(r.gains).shape[0] * len(r.scenarios) for r in requests)
         if runs <= LOCAL_CHUNK_RUNS:
             return simulation.rollout_requests(requests)
-        return [self.rollout_many(*_arguments(r)[0], **_arguments(r)[1]) for r in requests]
+        return _each_alone(self, requests)
 
     def imap_unordered(self, fn: Callable, items: Sequence) -> Iterator[tuple[int, Any]]:
         for i, item in enumerate(items):
@@ -97,12 +97,15 @@ class LocalExecutor:
         self.close()
 
 
-def _arguments(r: RolloutRequest) -> tuple[tuple, dict]:
-    """The positional and keyword arguments of ``rollout_many`` that ``r`` stands for."""
-    options = {"torque_limit": r.torque_limit, "dt": r.dt, "control_period": r.control_period}
-    if r.nominal is not None:
-        options["nominal"] = r.nominal
-    return (tuple(r.scenarios), r.controller, r.gains), options
+def _each_alone(executor, requests: Sequence[RolloutRequest]) -> list[dict]:
+    """Each request's ``executor.rollout_many`` call, one after another (chunked on its own)."""
+    out = []
+    for r in requests:
+        options = {"torque_limit": r.torque_limit, "dt": r.dt, "control_period": r.control_period}
+        if r.nominal is not None:
+            options["nominal"] = r.nominal
+        out.append(executor.rollout_many(tuple(r.scenarios), r.controller, r.gains, **options))
+    return out
 
 
 def _rollout_chunk(job: tuple) -> dict:
@@ -157,7 +160,7 @@ class _Distributed:
 
     def rollout_requests(self, requests: Sequence[RolloutRequest]) -> list[dict]:
         """Each request chunked over the workers on its own."""
-        return [self.rollout_many(*_arguments(r)[0], **_arguments(r)[1]) for r in requests]
+        return _each_alone(self, requests)
 
     def imap_unordered(self, fn: Callable, items: Sequence) -> Iterator[tuple[int, Any]]:
         raise NotImplementedError

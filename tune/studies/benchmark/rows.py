@@ -164,13 +164,13 @@ def knee_rows(sizes: plan.Sizes, executor: Executor, progress: bool) -> list[Row
     rows = []
     for controller, mine in grouped.items():
         names = gains_class(controller).names()
+        by_seed = [result for _, result in sorted(mine, key=lambda pair: pair[0])]
         knees = []
-        for _, result in sorted(mine, key=lambda pair: pair[0]):
+        for result in by_seed:
             archive = result.state.archive
             front = non_dominated(archive["objectives"])
             pick = front[knee_index(archive["objectives"][front])]
             knees.append(dict(zip(names, map(float, archive["gains"][pick]), strict=True)))
-        first = min(mine, key=lambda pair: pair[0])[1]
         rows.append(
             Row(
                 f"{controller}-nsga2-knee",
@@ -179,9 +179,9 @@ def knee_rows(sizes: plan.Sizes, executor: Executor, progress: bool) -> list[Row
                 "gains",
                 tuple(knees),
                 budget=sizes.nsga2_budget,
-                wall_s=float(np.median([r.timing["search_s"] for _, r in mine])),
+                wall_s=float(np.median([r.timing["search_s"] for r in by_seed])),
                 optimizer="nsga2",
-                extra={"archive": first.state.archive},
+                extra={"archive": by_seed[0].state.archive},
             )
         )
     return rows
@@ -312,15 +312,13 @@ def policy_rows() -> tuple[list[Row], list[str]]:
 def schedule_row() -> Row | None:
     """The committed error schedule as a policy row, scored like ``rl compare`` scores it: in the
     gains env at the paper's torque limit; None if there is no schedule file."""
-    import json
-
     from ...rl import config as rl_config
-    from ...rl.schedule import load_schedule
+    from ...rl.schedule import read_schedule_file
 
     if not SCHEDULE.is_file():
         return None
-    schedule = load_schedule(str(SCHEDULE))
-    search = json.loads(SCHEDULE.read_text()).get("search", {})
+    schedule, doc = read_schedule_file(str(SCHEDULE))
+    search = doc.get("search", {})
     seconds = search.get("wall_time_s")
     return Row(
         "error-schedule",
