@@ -39,17 +39,14 @@ from typing import Any
 import numpy as np
 
 from .background import Background
+from .casadi_model import frame_error_function, frame_rows, heading_slack, load_casadi, rk4_step
 from .controllers import BacksteppingGains
 from .controllers.kinematic import frame_error
 from .cost import CostWeights, weighted_cost
-from .dynamics import posture_rate, velocity_rate
 from .kernel import COLUMN, STATE, TRACKING_TOLERANCE_HEADING, TRACKING_TOLERANCE_POSITION
-from .params import COEF
 from .scenarios import Scenario, get_scenario
 from .simulation import Trajectory, replay_torques, simulate
 from .validation import positive, validate_dt, validate_torque_limit, whole_steps
-
-INSTALL_HINT = 'pip install "wmr-gym[bounds]"'
 
 # The closed loop every initial guess comes from: backstepping gains tuned by the main job on
 # paper-origin and paper-offset at 0.3 N m (results/latest/backstepping/best_gains.json). Only the
@@ -96,11 +93,7 @@ COARSE_FROM = 1000
 
 
 def _casadi():
-    try:
-        import casadi
-    except ImportError as exc:
-        raise ImportError(f"wmr_gym.bounds needs CasADi: {INSTALL_HINT}") from exc
-    return casadi
+    return load_casadi("wmr_gym.bounds")
 
 
 @dataclass(frozen=True)
@@ -154,52 +147,9 @@ class Bound:
         return self.torques[:-1, 1:]
 
 
-# ------------------------------------------------------------------ the model, symbolically
-def _step_function(ca, coef: list[float]):
-    """One RK4 step x+ = F(x, u, h) of the plant (the kernel's :func:`~wmr_gym.kernel._rk4`
-    without realism), from the kernel's rate functions."""
-    x = ca.SX.sym("x", 5)
-    u = ca.SX.sym("u", 2)
-    h = ca.SX.sym("h")
-
-    def rate(s):
-        xd, yd, thd = posture_rate.py_func(  # eq. (5)
-            ca.cos(s[STATE.theta]),
-            ca.sin(s[STATE.theta]),
-            s[STATE.v],
-            s[STATE.omega],
-            coef[COEF.com_offset],
-        )
-        vd, wd = velocity_rate.py_func(s[STATE.v], s[STATE.omega], u[0], u[1], coef)  # eq. (9)
-        return ca.vertcat(xd, yd, thd, vd, wd)
-
-    k1 = rate(x)
-    k2 = rate(x + 0.5 * h * k1)
-    k3 = rate(x + 0.5 * h * k2)
-    k4 = rate(x + h * k3)
-    return ca.Function("rk4", [x, u, h], [x + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)])
-
-
-def _error_function(ca):
-    """(e1, e2, cos e3, sin e3) of a state x and a reference r = (x_r, y_r, cos theta_r,
-    sin theta_r), the kernel's robot-frame error."""
-    x = ca.SX.sym("x", 5)
-    r = ca.SX.sym("r", 4)
-    th = x[STATE.theta]
-    e = frame_error.py_func(
-        r[0] - x[STATE.x], r[1] - x[STATE.y], ca.cos(th), ca.sin(th), r[2], r[3]
-    )
-    return ca.Function("error", [x, r], [ca.vertcat(*e)])
-
-
 def _reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
     """(len(t), 7) rows (x_r, y_r, theta_r, v_r, omega_r, v_r_dot, omega_r_dot)."""
     return np.atleast_2d(sc.reference(np.asarray(t, dtype=float)))
-
-
-def _frame_rows(ref: np.ndarray) -> np.ndarray:
-    """(4, n) columns (x_r, y_r, cos theta_r, sin theta_r) of reference rows."""
-    return np.vstack([ref[:, 0], ref[:, 1], np.cos(ref[:, 2]), np.sin(ref[:, 2])])
 
 
 # ------------------------------------------------------------------ guesses
@@ -229,7 +179,7 @@ def _subdivided(ca, sc, states, torques, h, k):
     guess is continuous inside every interval even where the motion is open-loop unstable (a
     replay of the whole sequence would drift from the nodes there)."""
     n = torques.shape[0]
-    step = _step_function(ca, sc.plant.coefficients().tolist()).map(n)
+    step = rk4_step(ca, sc.plant.coefficients().tolist()).map(n)
     tau = np.repeat(torques, k, axis=0)
     fine = np.empty((k * n + 1, 5))
     x = states[:-1].T
@@ -265,10 +215,10 @@ def _solve(ca, w, lbw, ubw, w0, f, g, lbg, ubg, warm=False):
 def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=False):
     """Least cost over n intervals of h; returns (value, states (n+1, 5), torques (n, 2))."""
     coef = sc.plant.coefficients().tolist()
-    step = _step_function(ca, coef).map(n)
-    err = _error_function(ca).map(n + 1)
+    step = rk4_step(ca, coef).map(n)
+    err = frame_error_function(ca).map(n + 1)
     t = h * np.arange(n + 1)
-    ref = _frame_rows(_reference(sc, t))
+    ref = frame_rows(_reference(sc, t))
     # one column per node, (x, y, theta, v, omega, tau_R, tau_L, P, Q): a banded KKT system.
     # P >= e_p and Q >= |e3| (equal at the optimum); node 0's have no weight and no slack, and
     # the last node's torques are never applied. Q >= |e3| is written one of two exact ways,
@@ -306,7 +256,7 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     g = ca.vertcat(
         ca.vec(defects),
         ca.vec(P**2 - E[0, :] ** 2 - E[1, :] ** 2),
-        *_heading_slack(ca, E, Q, turns),
+        *heading_slack(ca, E, Q, turns),
     )
     m = (2 if turns else 3) * n  # the inequalities
     lbg = np.zeros(5 * n + m)
@@ -330,14 +280,6 @@ def _cost_problem(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=Fa
     X_opt, U_opt = cols[:, :5], cols[:-1, 5:7]
     value = float(ca.Function("J", [w], [J])(sol))
     return value, X_opt, U_opt
-
-
-def _heading_slack(ca, E, Q, turns: bool) -> list:
-    """Constraints (each >= 0) that make Q >= |e3| of the error rows E (e1, e2, cos e3, sin e3)."""
-    if turns:
-        return [ca.vec(E[2, :] - ca.cos(Q))]
-    e3 = ca.atan2(E[3, :], E[2, :])
-    return [ca.vec(Q - e3), ca.vec(Q + e3)]
 
 
 def _coarse_to_fine(ca, sc, torque_limit, h, n, x_guess, u_guess, weights, warm=False):
@@ -412,8 +354,8 @@ def target_miss(sc: Scenario, state: np.ndarray, t: float, exact: bool) -> float
 def _time_problem(ca, sc, torque_limit, h_max, n, x_guess, u_guess, t_guess, exact, warm=False):
     """Least T with n intervals of h = T / n <= h_max; returns (T, states, torques)."""
     coef = sc.plant.coefficients().tolist()
-    step = _step_function(ca, coef).map(n)
-    err = _error_function(ca)
+    step = rk4_step(ca, coef).map(n)
+    err = frame_error_function(ca)
     # one column per node, (x, y, theta, v, omega, tau_R, tau_L, h): h repeated on every node
     # (h_k+1 = h_k) keeps the KKT system banded, where one shared T would couple every node.
     W = ca.MX.sym("W", 8, n + 1)

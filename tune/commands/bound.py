@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from wmr_gym.catalog import PAPER_TORQUE_LIMIT, SCENARIO_NAMES
+from wmr_gym.catalog import SCENARIO_NAMES
 
 from ..errors import InputError
 from ..files import bound_cache as cache_files
@@ -27,14 +27,7 @@ def add_parser(sub) -> None:
         help="a built-in scenario (or --path)",
     )
     task.add_path_options(p)
-    p.add_argument(
-        "--torque-limit",
-        type=positive_float("--torque-limit"),
-        default=None,
-        metavar="NM",
-        help=f"per-wheel torque limit [N m] (default: the --robot file's torque_limit, else "
-        f"{PAPER_TORQUE_LIMIT})",
-    )
+    task.add_finite_limit_option(p, "the limit of the bounds")
     task.add_robot_option(p)
     p.add_argument(
         "--window",
@@ -58,14 +51,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--robot {args.robot!r} has a [realism] table; the bounds are for the ideal model"
         )
-    limit = args.torque_limit
-    if limit is None:
-        limit = PAPER_TORQUE_LIMIT if robot is None else robot.torque_limit_or(PAPER_TORQUE_LIMIT)
-    if limit is None:
-        raise InputError(
-            f'--robot {args.robot!r} has torque_limit = "none"; a bound needs a finite limit: '
-            "give --torque-limit"
-        )
+    limit = task.finite_limit_of(args, robot, "a bound")
     scenario = task.path_scenario(args, robot, 1e-3)  # the bounds' own 1 ms steps
     if (scenario is None) == (args.scenario is None):
         raise InputError("give one of --scenario and --path")

@@ -43,6 +43,32 @@ def add_limit_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_finite_limit_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--torque-limit`` for a command that needs a finite limit (``what`` uses it)."""
+    parser.add_argument(
+        "--torque-limit",
+        type=positive_float("--torque-limit"),
+        default=None,
+        metavar="NM",
+        help=f"per-wheel torque limit [N m], {what} (default: the --robot file's torque_limit, "
+        f"else {PAPER_TORQUE_LIMIT:g})",
+    )
+
+
+def finite_limit_of(args: argparse.Namespace, robot: Robot | None, what: str) -> float:
+    """The ``--torque-limit`` of :func:`add_finite_limit_option`, else the robot file's, else
+    the paper's; InputError where the robot file says "none" (``what`` needs a finite one)."""
+    limit = args.torque_limit
+    if limit is None:
+        limit = PAPER_TORQUE_LIMIT if robot is None else robot.torque_limit_or(PAPER_TORQUE_LIMIT)
+    if limit is None:
+        raise InputError(
+            f'--robot {args.robot!r} has torque_limit = "none"; {what} needs a finite limit: '
+            "give --torque-limit"
+        )
+    return limit
+
+
 def add_path_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--path",
