@@ -196,6 +196,20 @@ def check_identification_example(ns: dict, printed: str, made: list) -> None:
     assert str(result.params) in printed
 
 
+def check_mpc_example(ns: dict, printed: str, made: list) -> None:
+    # NMPC on paper-origin: at most 1.5x the cached minimum-cost bound, and never below it (the
+    # bound is a lower limit for every controller); every solve converged
+    from tune.files import bound_cache
+
+    cost, median_ms = map(float, printed.split())
+    assert cost == float(wmr_gym.cost_from_metrics(ns["run"].metrics))
+    bound = bound_cache.cached("paper-origin", 0.3, ROOT / "results" / "bounds")["minimum_cost"]
+    assert bound <= cost <= 1.5 * bound
+    stats = ns["mpc"].stats()
+    assert stats.failures == 0 and stats.seconds.size == 1000
+    assert median_ms == pytest.approx(1e3 * float(np.median(stats.seconds)))
+
+
 CHECKS = {
     ("README.md", 0): check_python_tuning_example,
     ("README.md", 1): check_evaluation_example,
@@ -206,8 +220,10 @@ CHECKS = {
     ("docs/own-robot.md", 1): check_own_path_tuning_example,
     ("docs/rl.md", 0): check_policy_example,
     ("docs/identification.md", 0): check_identification_example,
+    ("docs/mpc.md", 0): check_mpc_example,
 }
 NEEDS_RL = {("README.md", 2)}
+NEEDS_BOUNDS = {("docs/mpc.md", 0)}
 
 
 def test_every_python_example_has_a_checker():
@@ -218,6 +234,8 @@ def test_every_python_example_has_a_checker():
 def test_python_example_does_what_its_page_says(key, capsys, monkeypatch, tmp_path):
     if key in NEEDS_RL:
         pytest.importorskip("stable_baselines3")
+    if key in NEEDS_BOUNDS:
+        pytest.importorskip("casadi")
     monkeypatch.chdir(tmp_path)  # an example that writes writes here
     made = []
     make = gym.make

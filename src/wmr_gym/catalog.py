@@ -17,3 +17,6 @@ MAX_VARIANTS = 100_000  # variants of one scenario-set split
 AGGREGATES = ("mean", "normalized", "worst")
 FRICTION_MODELS = ("none", "viscous", "coulomb")  # coulomb: viscous and Coulomb together
 PAPER_TORQUE_LIMIT = 0.3  # N m per wheel: the paper's saturation (sec. 6.1)
+# The model predictive controller's defaults (wmr_gym.mpc): control period and horizon [s].
+MPC_PERIOD = 0.02
+MPC_HORIZON = 1.0

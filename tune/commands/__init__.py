@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
         excite,
         identification,
         identify,
+        mpc,
         perf,
         reproduce,
         rl,
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         "mean; see tune --aggregate)",
     )
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
-    for command in (evaluate, perf, reproduce, tune, sweep, bench_optimizers, robustness, bound,
+    for command in (evaluate, perf, reproduce, tune, sweep, bench_optimizers, robustness, bound, mpc,
                     benchmark, aggregate, excite, identify, identification, rl):  # fmt: skip
         command.add_parser(sub)
     return parser

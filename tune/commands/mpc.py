@@ -1,0 +1,127 @@
+"""``python -m tune mpc``: one episode of nonlinear MPC (:class:`wmr_gym.mpc.NMPC`, needs CasADi)
+on a scenario through the torque-mode env, its metrics, its cost, the ratio of that cost to the
+cached optimal open-loop bound, and its solve times."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from wmr_gym.catalog import MPC_HORIZON, MPC_PERIOD, SCENARIO_NAMES
+
+from ..errors import InputError
+from . import task
+from .args import positive_float
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("mpc", help="nonlinear MPC on one scenario (needs CasADi)")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        choices=SCENARIO_NAMES,
+        help="a built-in scenario (default paper-origin, unless --path)",
+    )
+    task.add_path_options(p)
+    task.add_robot_option(p)
+    task.add_finite_limit_option(p, "a hard constraint")
+    p.add_argument(
+        "--period",
+        type=positive_float("--period"),
+        default=MPC_PERIOD,
+        metavar="S",
+        help=f"control period [s]: one solve per period, its torques held (default {MPC_PERIOD:g})",
+    )
+    p.add_argument(
+        "--horizon",
+        type=positive_float("--horizon"),
+        default=MPC_HORIZON,
+        metavar="S",
+        help=f"prediction horizon [s], a whole number of periods (default {MPC_HORIZON:g})",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from wmr_gym.validation import whole_steps
+
+    try:  # the env holds each solve's torques for whole samples of its 1 ms step
+        whole_steps("--period", args.period, 1e-3)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    if args.horizon < args.period * (1 - 1e-9):
+        raise InputError(f"--horizon {args.horizon:g} s is shorter than --period {args.period:g} s")
+    n = round(args.horizon / args.period)
+    if abs(n * args.period - args.horizon) > 1e-9 * args.horizon:
+        raise InputError(
+            f"--horizon {args.horizon:g} s is not a whole number of --period {args.period:g} s"
+        )
+    robot = task.robot_of(args)
+    limit = task.finite_limit_of(args, robot, "MPC")
+    scenario = task.path_scenario(args, robot, args.period)
+    if scenario is not None and args.scenario is not None:
+        raise InputError("give one of --scenario and --path")
+    import wmr_gym
+
+    if scenario is None:
+        name = args.scenario or "paper-origin"
+        scenario = wmr_gym.get_scenario(task.named_scenarios([name], robot)[0])
+    try:
+        whole_steps("duration", scenario.duration, args.period)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        raise InputError('python -m tune mpc needs CasADi: pip install "wmr-gym[bounds]"') from None
+    from wmr_gym.mpc import NMPC
+    from wmr_gym.policies import run_policy
+
+    from ..files import bound_cache
+
+    controller = NMPC(scenario, torque_limit=limit, period=args.period, horizon=args.horizon)
+    begun = time.perf_counter()
+    episode = run_policy(controller, scenario, "torque", **controller.env_kwargs())
+    wall = time.perf_counter() - begun
+    metrics = {k: (bool(v) if k == "diverged" else float(v)) for k, v in episode.metrics.items()}
+    cost = float(wmr_gym.cost_from_metrics(metrics))
+    bound = None
+    if robot is None and args.path is None:  # the cache holds the built-in scenarios' bounds
+        doc = bound_cache.cached(scenario.name, limit)
+        bound = None if doc is None else float(doc["minimum_cost"])
+    doc = {
+        "scenario": scenario.name,
+        "torque_limit": limit,
+        "period": args.period,
+        "horizon": args.horizon,
+        "cost": cost,
+        "bound": bound,
+        "cost_ratio": None if bound is None else cost / bound,
+        "solves": controller.stats().summary(),
+        "wall_s": wall,
+        "metrics": metrics,
+    }
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+        return 0
+    s = doc["solves"]
+    print(
+        f"NMPC on {scenario.name} at {limit:g} N m per wheel: period {args.period:g} s, "
+        f"horizon {args.horizon:g} s ({n} intervals)"
+    )
+    ratio = (
+        f" ({doc['cost_ratio']:.3g}x the optimal open-loop bound {bound:.4g})"
+        if bound is not None
+        else " (no cached bound: python -m tune bound --scenario NAME computes it)"
+    )
+    print(f"  cost {cost:.6g}{ratio}")
+    print(
+        f"  solves: {s['solves']}, median {s['median_ms']:.3g} ms, p99 {s['p99_ms']:.3g} ms, "
+        f"max {s['max_ms']:.3g} ms, {s['mean_iterations']:.1f} iterations on average, "
+        f"{s['failures']} not converged; {wall:.1f} s in all"
+    )
+    for name, value in metrics.items():
+        print(f"  {name:24s} {value}")
+    return 0
