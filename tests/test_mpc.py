@@ -153,3 +153,19 @@ def test_the_plan_follows_the_reference_heading_through_its_wrap_at_pi():
     # turned in by atan(a / R) (0.06 rad here), as the kinematics (eq. 5) require
     offset = math.atan(sc.plant.com_offset / 0.5)
     assert np.max(np.abs(e3[after] - offset)) < 0.005
+
+
+def test_the_command_prints_the_run_its_ratio_to_the_bound_and_its_solves(monkeypatch, capsys):
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(root)  # the committed bound cache, read only
+    argv = ["mpc", "--scenario", "paper-origin", "--period", "0.1", "--horizon", "0.2", "--json"]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["cost"] == pytest.approx(float(wmr_gym.cost_from_metrics(doc["metrics"])))
+    assert doc["cost_ratio"] == pytest.approx(doc["cost"] / doc["bound"])
+    assert doc["cost"] >= doc["bound"]  # the bound is below every controller
+    assert doc["solves"]["solves"] == 200  # 20 s at 0.1 s
+    assert doc["solves"]["median_ms"] <= doc["solves"]["p99_ms"] <= doc["solves"]["max_ms"]

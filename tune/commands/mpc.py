@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 from wmr_gym.catalog import MPC_HORIZON, MPC_PERIOD, SCENARIO_NAMES
@@ -44,6 +45,22 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def episode(scenario, limit: float, period: float, horizon: float) -> dict:
+    """One NMPC episode of ``scenario`` in the torque-mode env: its metrics, its solves'
+    summary and its wall time [s] (module level, so that a child process runs it)."""
+    from wmr_gym.mpc import NMPC
+    from wmr_gym.policies import run_policy
+
+    controller = NMPC(scenario, torque_limit=limit, period=period, horizon=horizon)
+    begun = time.perf_counter()
+    run = run_policy(controller, scenario, "torque", **controller.env_kwargs())
+    return {
+        "metrics": {k: (bool(v) if k == "diverged" else float(v)) for k, v in run.metrics.items()},
+        "solves": controller.stats().summary(),
+        "wall_s": time.perf_counter() - begun,
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     from wmr_gym.validation import whole_steps
 
@@ -76,16 +93,19 @@ def run(args: argparse.Namespace) -> int:
         import casadi  # noqa: F401
     except ImportError:
         raise InputError('python -m tune mpc needs CasADi: pip install "wmr-gym[bounds]"') from None
-    from wmr_gym.mpc import NMPC
-    from wmr_gym.policies import run_policy
+    from wmr_gym.background import call as call_in_child
 
+    from ..blas import native_blas_children
     from ..files import bound_cache
 
-    controller = NMPC(scenario, torque_limit=limit, period=args.period, horizon=args.horizon)
-    begun = time.perf_counter()
-    episode = run_policy(controller, scenario, "torque", **controller.env_kwargs())
-    wall = time.perf_counter() - begun
-    metrics = {k: (bool(v) if k == "diverged" else float(v)) for k, v in episode.metrics.items()}
+    # in a child process, as the bounds' solves: Ctrl-C then stops even a long IPOPT call at
+    # once and quietly, and its OpenBLAS gets the CPU's own kernels (tune.blas)
+    with native_blas_children():
+        run = call_in_child(episode, scenario, limit, args.period, args.horizon)
+    metrics, wall = run["metrics"], run["wall_s"]
+    bad = [k for k, v in {**metrics, **run["solves"]}.items() if not math.isfinite(v)]
+    if bad:  # every number out is finite (the contract): one line instead
+        raise InputError(f"the NMPC run on {scenario.name} gave non-finite {', '.join(bad)}")
     cost = float(wmr_gym.cost_from_metrics(metrics))
     bound = None
     if robot is None and args.path is None:  # the cache holds the built-in scenarios' bounds
@@ -99,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         "cost": cost,
         "bound": bound,
         "cost_ratio": None if bound is None else cost / bound,
-        "solves": controller.stats().summary(),
+        "solves": run["solves"],
         "wall_s": wall,
         "metrics": metrics,
     }
