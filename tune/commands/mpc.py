@@ -107,10 +107,11 @@ def run(args: argparse.Namespace) -> int:
     if bad:  # every number out is finite (the contract): one line instead
         raise InputError(f"the NMPC run on {scenario.name} gave non-finite {', '.join(bad)}")
     cost = float(wmr_gym.cost_from_metrics(metrics))
-    bound = None
-    if robot is None and args.path is None:  # the cache holds the built-in scenarios' bounds
-        doc = bound_cache.cached(scenario.name, limit)
-        bound = None if doc is None else float(doc["minimum_cost"])
+    # the bound of this very task: a built-in scenario by its name, else by its record (a
+    # robot's or a path's bound is cached apart, as python -m tune bound stores it)
+    target = scenario.name if bound_cache.task_tag(scenario) == "" else scenario
+    doc = bound_cache.cached(target, limit)
+    bound = None if doc is None else float(doc["minimum_cost"])
     doc = {
         "scenario": scenario.name,
         "torque_limit": limit,
@@ -134,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     ratio = (
         f" ({doc['cost_ratio']:.3g}x the optimal open-loop bound {bound:.4g})"
         if bound is not None
-        else " (no cached bound: python -m tune bound --scenario NAME computes it)"
+        else " (no cached bound for this task here: python -m tune bound, with the same task"
+        " options, computes it)"
     )
     print(f"  cost {cost:.6g}{ratio}")
     print(
