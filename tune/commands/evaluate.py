@@ -13,7 +13,7 @@ import math
 import sys
 from typing import TYPE_CHECKING
 
-from wmr_gym.catalog import CONTROLLER_NAMES, SCENARIO_NAMES
+from wmr_gym.catalog import CONTROLLER_NAMES
 from wmr_gym.validation import horizon_steps
 
 from ..errors import InputError
@@ -37,12 +37,7 @@ def add_parser(sub) -> None:
         help="paper, design (PID only), a gains FILE.json, a search's summary.json or a sweep "
         "cell's record",
     )
-    p.add_argument(
-        "--scenario",
-        default=None,
-        choices=SCENARIO_NAMES,
-        help="a built-in scenario (default paper-origin, unless --path)",
-    )
+    task.add_scenario_option(p)
     task.add_path_options(p)
     task.add_robot_option(p)
     task.add_limit_option(p)
@@ -75,18 +70,6 @@ def check_steps(scenario: Scenario, period: float, option: str = "--dt") -> None
         raise InputError(str(exc)) from None
 
 
-def scenario_of(args: argparse.Namespace, robot, period: float) -> Scenario:
-    """The one scenario ``--scenario`` or ``--path`` names (on ``--robot``)."""
-    path = task.path_scenario(args, robot, period)
-    if path is not None:
-        if args.scenario is not None:
-            raise InputError("--scenario and --path exclude each other; give one")
-        return path
-    import wmr_gym
-
-    return wmr_gym.get_scenario(task.named_scenarios([args.scenario or "paper-origin"], robot)[0])
-
-
 def run(args: argparse.Namespace) -> int:
     robot = task.robot_of(args)
     limit = task.torque_limit_of(args, robot)
@@ -100,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from ..files.path_csv import feedforward_warning
 
     gains = resolve_gains_arg(args.gains, args.controller)
-    scenario = scenario_of(args, robot, period)
+    scenario = task.one_scenario(args, robot, period)
     check_steps(scenario, period, "--dt" if args.control_period is None else "--control-period")
     if args.save_trajectory is not None:
         inputs = {"--gains": None if args.gains in ("paper", "design") else args.gains}

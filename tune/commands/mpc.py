@@ -9,7 +9,7 @@ import json
 import math
 import time
 
-from wmr_gym.catalog import MPC_HORIZON, MPC_PERIOD, SCENARIO_NAMES
+from wmr_gym.catalog import MPC_HORIZON, MPC_PERIOD
 
 from ..errors import InputError
 from . import task
@@ -18,12 +18,7 @@ from .args import positive_float
 
 def add_parser(sub) -> None:
     p = sub.add_parser("mpc", help="nonlinear MPC on one scenario (needs CasADi)")
-    p.add_argument(
-        "--scenario",
-        default=None,
-        choices=SCENARIO_NAMES,
-        help="a built-in scenario (default paper-origin, unless --path)",
-    )
+    task.add_scenario_option(p)
     task.add_path_options(p)
     task.add_robot_option(p)
     task.add_finite_limit_option(p, "a hard constraint")
@@ -77,14 +72,7 @@ def run(args: argparse.Namespace) -> int:
         )
     robot = task.robot_of(args)
     limit = task.finite_limit_of(args, robot, "MPC")
-    scenario = task.path_scenario(args, robot, args.period)
-    if scenario is not None and args.scenario is not None:
-        raise InputError("give one of --scenario and --path")
-    import wmr_gym
-
-    if scenario is None:
-        name = args.scenario or "paper-origin"
-        scenario = wmr_gym.get_scenario(task.named_scenarios([name], robot)[0])
+    scenario = task.one_scenario(args, robot, args.period)
     try:
         whole_steps("duration", scenario.duration, args.period)
     except ValueError as exc:
@@ -93,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         import casadi  # noqa: F401
     except ImportError:
         raise InputError('python -m tune mpc needs CasADi: pip install "wmr-gym[bounds]"') from None
+    import wmr_gym
     from wmr_gym.background import call as call_in_child
 
     from ..blas import native_blas_children

@@ -69,6 +69,31 @@ def finite_limit_of(args: argparse.Namespace, robot: Robot | None, what: str) ->
     return limit
 
 
+def add_scenario_option(parser: argparse.ArgumentParser) -> None:
+    """``--scenario`` of a command that runs one scenario (the built-in one by name, default
+    paper-origin, unless ``--path`` gives one; :func:`one_scenario`)."""
+    from wmr_gym.catalog import SCENARIO_NAMES
+
+    parser.add_argument(
+        "--scenario",
+        default=None,
+        choices=SCENARIO_NAMES,
+        help="a built-in scenario (default paper-origin, unless --path)",
+    )
+
+
+def one_scenario(args: argparse.Namespace, robot: Robot | None, period: float) -> Scenario:
+    """The one scenario ``--scenario`` or ``--path`` names (on ``--robot``)."""
+    path = path_scenario(args, robot, period)
+    if path is not None:
+        if args.scenario is not None:
+            raise InputError("--scenario and --path exclude each other; give one")
+        return path
+    import wmr_gym
+
+    return wmr_gym.get_scenario(named_scenarios([args.scenario or "paper-origin"], robot)[0])
+
+
 def add_path_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--path",

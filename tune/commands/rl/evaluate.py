@@ -9,7 +9,6 @@ import argparse
 import math
 import os
 
-from wmr_gym.catalog import SCENARIO_NAMES
 from wmr_gym.robot_file import Robot
 
 from ...errors import InputError
@@ -17,7 +16,7 @@ from ...files.probe import probe_file, refuse_same_file
 from ...files.writers import write_csv
 from ...rl import require_rl_extra
 from ..printing import print_result
-from ..task import add_path_options, path_scenario, robot_of
+from ..task import add_path_options, add_scenario_option, path_scenario, robot_of
 
 DECISION_GRID = 0.1  # s: a multiple of both modes' decision periods
 
@@ -25,12 +24,7 @@ DECISION_GRID = 0.1  # s: a multiple of both modes' decision periods
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="score a trained policy on one scenario")
     p.add_argument("model", metavar="MODEL.zip", help="a model.zip written by 'rl train'")
-    p.add_argument(
-        "--scenario",
-        default=None,
-        choices=SCENARIO_NAMES,
-        help="a built-in scenario (default paper-origin, unless --path)",
-    )
+    add_scenario_option(p)
     add_path_options(p)
     p.add_argument(
         "--robot",
