@@ -54,7 +54,7 @@ from .catalog import MPC_HORIZON, MPC_PERIOD, PAPER_TORQUE_LIMIT
 from .cost import CostWeights, weighted_cost
 from .envs.observation_names import OBS
 from .scenarios import Scenario, get_scenario
-from .validation import positive
+from .validation import horizon_intervals, positive
 
 DEFAULT_PERIOD = MPC_PERIOD  # s
 DEFAULT_HORIZON = MPC_HORIZON  # s
@@ -263,13 +263,7 @@ class NMPC:
     ):
         period = positive("period", period, "s")
         horizon = positive("horizon", horizon, "s")
-        if horizon < period * (1 - 1e-9):
-            raise ValueError(f"horizon {horizon!r} s is shorter than the period {period!r} s")
-        n = round(horizon / period)
-        if abs(n * period - horizon) > 1e-9 * horizon:
-            raise ValueError(
-                f"horizon {horizon!r} s is not a whole number of periods of {period!r} s"
-            )
+        n = horizon_intervals(horizon, period)
         if torque_limit is None:
             raise ValueError("torque_limit must be finite and > 0 [N m], got None")
         limit = positive("torque_limit", torque_limit, "N m")
@@ -299,11 +293,11 @@ class NMPC:
             )
         return self._problems[key]
 
-    def parameters(self, scenario: Scenario, t: float, state: np.ndarray) -> np.ndarray:
-        """The NLP's parameter vector at time ``t`` [s] from ``state``."""
-        nodes = t + self.period * np.arange(1, self.n + 1)
-        ref = frame_rows(np.atleast_2d(scenario.reference(nodes)))
-        return np.concatenate([state, ref.ravel("F"), self.period * nodes])
+    def nodes(self, scenario: Scenario, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's nodes 1..N from time ``t`` [s]: their times (N,) [s] and the reference
+        frame rows (4, N) there."""
+        times = t + self.period * np.arange(1, self.n + 1)
+        return times, frame_rows(np.atleast_2d(scenario.reference(times)))
 
     def solve(
         self, scenario: Scenario, t: float, state: np.ndarray, member: _Member | None = None
@@ -321,13 +315,12 @@ class NMPC:
             # from the plan's node 0, and the solves at every wrap stopped at the iteration
             # limit, their iterates spinning the robot round (e3 -2.5 rad on circle at 7 s)
             state[2] += 2 * math.pi * round((member.w[2] - state[2]) / (2 * math.pi))
-        p = self.parameters(scenario, t, state)
+        times, ref = self.nodes(scenario, t)
+        p = np.concatenate([state, ref.ravel("F"), self.period * times])  # _Problem's order
         if warm:
             solver, args = prob.warm, {"x0": member.w, "lam_x0": member.lam_x,
                                        "lam_g0": member.lam_g}  # fmt: skip
         else:  # the measured state held with zero torques (multiple shooting allows it)
-            nodes = t + self.period * np.arange(1, self.n + 1)
-            ref = frame_rows(np.atleast_2d(scenario.reference(nodes)))
             start = prob.pack(np.tile(state, (self.n + 1, 1)), np.zeros((self.n, 2)), ref)
             solver, args = prob.cold, {"x0": start}
         begun = time.perf_counter()

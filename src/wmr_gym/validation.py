@@ -114,6 +114,22 @@ def whole_steps(name: str, span: float, dt: float) -> int:
     return int(n)
 
 
+def horizon_intervals(
+    horizon: float, period: float, names: tuple[str, str] = ("horizon", "period")
+) -> int:
+    """The number of periods in a prediction ``horizon`` [s], at least one and whole;
+    ValueError naming ``names`` (the horizon's, the period's) otherwise."""
+    horizon_name, period_name = names
+    if horizon < period * (1 - 1e-9):
+        raise ValueError(f"{horizon_name} {horizon:g} s is shorter than {period_name} {period:g} s")
+    n = round(horizon / period)
+    if abs(n * period - horizon) > 1e-9 * horizon:
+        raise ValueError(
+            f"{horizon_name} {horizon:g} s is not a whole number of {period_name} {period:g} s"
+        )
+    return int(n)
+
+
 def one_of(name: str, value: Any, allowed: Sequence[Any]) -> Any:
     """``value`` if it is one of ``allowed``, else ValueError listing them."""
     if not any(value is a or (type(value) is type(a) and value == a) for a in allowed):

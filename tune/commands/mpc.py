@@ -57,19 +57,13 @@ def episode(scenario, limit: float, period: float, horizon: float) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wmr_gym.validation import whole_steps
+    from wmr_gym.validation import horizon_intervals, whole_steps
 
     try:  # the env holds each solve's torques for whole samples of its 1 ms step
         whole_steps("--period", args.period, 1e-3)
+        n = horizon_intervals(args.horizon, args.period, ("--horizon", "--period"))
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    if args.horizon < args.period * (1 - 1e-9):
-        raise InputError(f"--horizon {args.horizon:g} s is shorter than --period {args.period:g} s")
-    n = round(args.horizon / args.period)
-    if abs(n * args.period - args.horizon) > 1e-9 * args.horizon:
-        raise InputError(
-            f"--horizon {args.horizon:g} s is not a whole number of --period {args.period:g} s"
-        )
     robot = task.robot_of(args)
     limit = task.finite_limit_of(args, robot, "MPC")
     scenario = task.one_scenario(args, robot, args.period)
